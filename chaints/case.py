@@ -1,0 +1,194 @@
+"""The case schema: MODEL.md's parameters and the solver keys, with defaults, units and checks.
+
+A case file is a flat YAML mapping of these keys; omitted keys take the
+defaults below (paper Table 2 where it gives a value, MODEL.md's choice
+otherwise). Every error names the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any, Literal, Mapping
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class InputError(ValueError):
+    """A bad case or study file: the message is one line a user can act on."""
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1 reads ``1e-3`` as a string; scientists write floats that way."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; a missing file or a syntax error is an :class:`InputError`."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read: {err.strerror}") from None
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as err:
+        where = getattr(err, "problem_mark", None)
+        at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise InputError(f"{path}: YAML syntax error{at}: {problem}") from None
+
+
+# Units and long names of every key (CF-style, reused by the outputs).
+UNITS: dict[str, tuple[str, str]] = {
+    "length": ("m", "chain length L"),
+    "mass": ("kg", "chain mass M"),
+    "n_elements": ("1", "number of elements NE"),
+    "k_c": ("N m-1", "axial stiffness in tension K_so"),
+    "k_contact": ("N m-1", "axial stiffness in contact K_sc"),
+    "axial_law": ("", "axial spring law"),
+    "gap": ("m", "gap (play) per element d_max"),
+    "c1": ("1", "sharpness of the smooth gap indicator c1"),
+    "k_d": ("N", "axial dashpot coefficient k_d"),
+    "v_ref": ("m s-1", "reference elongation rate"),
+    "c_c": ("N m rad-1", "bending stiffness c_c"),
+    "c_d": ("N m", "rotational dashpot coefficient c_d"),
+    "n": ("1", "dissipation exponent n (0 Coulomb, 1 viscous)"),
+    "eps": ("1", "regularisation of the power-law dashpots"),
+    "c_air": ("kg m-1", "quadratic air drag coefficient"),
+    "g": ("m s-2", "gravitational acceleration"),
+    "opening": ("m", "opening d_o between O and P"),
+    "t_end": ("s", "end time"),
+    "stop_after_fall": ("s", "time simulated after t_fall"),
+    "fps": ("s-1", "output frame rate"),
+    "ts_type": ("", "PETSc TS type"),
+    "rtol": ("1", "relative tolerance of the time integrator"),
+    "atol": ("1", "absolute tolerance of the time integrator"),
+    "max_steps": ("1", "maximum number of time steps"),
+    "max_wall": ("s", "maximum wall time of the run"),
+}
+
+MODEL_KEYS = ("length", "mass", "n_elements", "k_c", "k_contact", "axial_law", "gap", "c1",
+              "k_d", "v_ref", "c_c", "c_d", "n", "eps", "c_air", "g", "opening")
+
+
+class Case(BaseModel):
+    """One simulation: MODEL.md's parameters (Table 2) and the solver settings.
+
+    Solver defaults were chosen by measurement (benchmarks/README.md): BDF
+    with rtol 1e-6 resolves t_fall to better than 0.1 % of a tight run.
+    """
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+    length: float = Field(1.512, gt=0)
+    mass: float = Field(0.031, gt=0)
+    n_elements: int = Field(100, ge=3, le=100000)
+    k_c: float = Field(9.21e5, gt=0)
+    k_contact: float | None = Field(None, gt=0, description="defaults to k_c")
+    axial_law: Literal["linear", "stiffening"] = "stiffening"
+    gap: float = Field(1.0e-3, ge=0)
+    c1: float = Field(10.0, gt=0)
+    k_d: float = Field(10.5e6, ge=0)
+    v_ref: float = Field(1.0, gt=0)
+    c_c: float = Field(0.789e-3, gt=0)
+    c_d: float = Field(0.79e-4, ge=0)
+    n: float = Field(1.0, ge=0, le=1)
+    eps: float = Field(1e-3, gt=0)
+    c_air: float = Field(0.0, ge=0)
+    g: float = Field(9.81, gt=0)
+    opening: float = Field(0.045, gt=0)
+
+    t_end: float = Field(0.7, gt=0)
+    stop_after_fall: float | None = Field(None, ge=0)
+    fps: float = Field(2000.0, gt=0)
+    ts_type: str = Field("bdf", min_length=1)
+    rtol: float = Field(1e-6, gt=0)
+    atol: float = Field(1e-8, gt=0)
+    max_steps: int = Field(500000, gt=0)
+    max_wall: float | None = Field(None, gt=0)
+    petsc: dict[str, str | int | float | bool] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _geometry(self) -> "Case":
+        if not self.opening < self.length:
+            raise ValueError(f"opening: value {self.opening!r} is not allowed: "
+                             f"must be in (0, length) = (0, {self.length!r}) m")
+        l0 = self.length / self.n_elements
+        if not self.gap < l0:
+            raise ValueError(f"gap: value {self.gap!r} is not allowed: must be in "
+                             f"[0, l0) = [0, {l0:.6g}) m with l0 = length / n_elements")
+        return self
+
+    def model_params(self) -> dict[str, Any]:
+        """MODEL.md's parameters with ``k_contact`` resolved."""
+        out = {k: getattr(self, k) for k in MODEL_KEYS}
+        if out["k_contact"] is None:
+            out["k_contact"] = self.k_c
+        return out
+
+    def resolved(self) -> dict[str, Any]:
+        """Every key with its value in force (``k_contact`` resolved)."""
+        out = self.model_dump()
+        out.update(self.model_params())
+        return out
+
+    @property
+    def free_fall_time(self) -> float:
+        """t_ff = sqrt(2 L / g)."""
+        return math.sqrt(2.0 * self.length / self.g)
+
+
+def _describe(err: Mapping[str, Any]) -> str:
+    """One line for one pydantic error: key, value, what is allowed."""
+    loc = ".".join(str(x) for x in err["loc"])
+    kind = err["type"]
+    value = err.get("input")
+    ctx = err.get("ctx") or {}
+    if kind == "extra_forbidden":
+        return (f"key '{loc}': unknown key (value {value!r}); allowed keys: "
+                + ", ".join(Case.model_fields))
+    if kind == "value_error":
+        # our own validators already say key, value and the rule
+        return str(ctx.get("error", err["msg"]))
+    bounds = {"greater_than": "> {gt}", "greater_than_equal": ">= {ge}",
+              "less_than": "< {lt}", "less_than_equal": "<= {le}"}
+    if kind in bounds:
+        allowed = "must be " + bounds[kind].format(**ctx)
+    elif kind == "literal_error":
+        allowed = "must be one of " + str(ctx.get("expected"))
+    else:
+        allowed = err["msg"][0].lower() + err["msg"][1:]
+    return f"key '{loc}': value {value!r} is not allowed: {allowed}"
+
+
+def make_case(values: Mapping[str, Any], source: str = "case") -> Case:
+    """Validate a mapping into a :class:`Case`; errors become one-line :class:`InputError`."""
+    if not isinstance(values, Mapping):
+        raise InputError(f"{source}: expected a mapping of keys to values, got {type(values).__name__}")
+    try:
+        return Case(**values)
+    except ValidationError as err:
+        raise InputError(f"{source}: {_describe(err.errors()[0])}") from None
+
+
+def load_case(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Case:
+    """Read and validate a case file; ``overrides`` win over the file's keys."""
+    values = read_yaml(path)
+    if values is None:
+        values = {}
+    if not isinstance(values, Mapping):
+        raise InputError(f"{path}: expected a mapping of keys to values, got {type(values).__name__}")
+    return make_case({**values, **(overrides or {})}, source=str(path))

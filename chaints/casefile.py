@@ -1,0 +1,121 @@
+"""The HDF5 layout of one case (README, 'Case file layout'): write it atomically, read it back.
+
+A file is written to a temporary name in the same folder and renamed into
+place after it is closed, so a file under its final name is always
+complete; ``/`` carries ``complete = 1`` as the last thing written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import h5py
+import numpy as np
+
+from .case import UNITS
+from .metrics import METRICS
+
+LAYOUT_VERSION = 1
+
+_DATASETS = {
+    "time": ("s", "time since release"),
+    "nodes/position": ("m", "node positions (frame, node, [x, y])"),
+    "nodes/velocity": ("m s-1", "node velocities (frame, node, [x, y])"),
+    "tip/position": ("m", "tip P position"),
+    "tip/velocity": ("m s-1", "tip P velocity"),
+    "tip/acceleration": ("m s-2", "tip P acceleration from the model forces"),
+    "support/force": ("N", "force of the chain on the support O"),
+    "energy/kinetic": ("J", "kinetic energy"),
+    "energy/gravity": ("J", "gravitational potential energy"),
+    "energy/axial": ("J", "axial elastic energy"),
+    "energy/bending": ("J", "bending elastic energy"),
+    "energy/dissipated": ("J", "work dissipated by dashpots and drag since release"),
+}
+
+
+def _attr(value: Any) -> Any:
+    if value is None:
+        return "none"
+    if isinstance(value, (dict, list, tuple)):
+        return json.dumps(value)
+    return value
+
+
+def write(path: str | Path, *, params: Mapping[str, Any], arrays: Mapping[str, np.ndarray],
+          metrics: Mapping[str, float], solver: Mapping[str, Any], status: str, reason: str,
+          extra_attrs: Mapping[str, Any] | None = None) -> Path:
+    """Write one case file; ``arrays`` maps dataset names of the layout to arrays."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as h5:
+            h5.attrs["layout_version"] = LAYOUT_VERSION
+            for key, value in params.items():
+                h5.attrs[key] = _attr(value)
+            for key, value in (extra_attrs or {}).items():
+                h5.attrs[key] = _attr(value)
+            h5.attrs["status"] = status
+            h5.attrs["reason"] = reason
+            for name, data in arrays.items():
+                ds = h5.create_dataset(name, data=np.asarray(data, dtype=float),
+                                       compression="gzip" if np.size(data) > 4096 else None)
+                units, long_name = _DATASETS[name]
+                ds.attrs["units"] = units
+                ds.attrs["long_name"] = long_name
+            h5.create_group("solver").attrs.update({k: _attr(v) for k, v in solver.items()})
+            mg = h5.create_group("metrics")
+            for name, value in metrics.items():
+                mg.attrs[name] = float(value)
+            mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
+            h5.attrs["complete"] = 1
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def is_complete(path: str | Path) -> bool:
+    """True when ``path`` is a readable case file that was closed after writing."""
+    try:
+        with h5py.File(path, "r") as h5:
+            return int(h5.attrs.get("complete", 0)) == 1 and "metrics" in h5
+    except (OSError, KeyError, ValueError):
+        return False
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """Parameters, status, reason, metrics and solver statistics; no trajectories."""
+    with h5py.File(path, "r") as h5:
+        attrs = {k: _plain(v) for k, v in h5.attrs.items()}
+        metrics = {k: float(v) for k, v in h5["metrics"].attrs.items() if k != "units"}
+        solver = {k: _plain(v) for k, v in h5["solver"].attrs.items()}
+    return {"params": {k: attrs[k] for k in UNITS if k in attrs},
+            "status": attrs.get("status", "unknown"), "reason": attrs.get("reason", ""),
+            "metrics": metrics, "solver": solver, "attrs": attrs}
+
+
+def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Datasets of the layout by name (all when ``names`` is None)."""
+    with h5py.File(path, "r") as h5:
+        wanted = names or [n for n in _DATASETS if n in h5]
+        return {n: h5[n][()] for n in wanted}
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value == "none":
+        return None
+    if isinstance(value, float) and math.isnan(value):
+        return value
+    return value

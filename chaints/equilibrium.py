@@ -1,0 +1,134 @@
+"""The initial U: static equilibrium with O and P pinned (MODEL.md, 'Initial state').
+
+Newton from a poor guess fails (slack elements have no axial stiffness), so:
+guess two vertical strands joined by a half circle of diameter d_o (or the
+catenary for wide openings), solve the gap-free chain, then the full model
+from that solution, each with PETSc SNES (line-search Newton, trust region as
+a fallback) on the analytic tangent stiffness.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from petsc4py import PETSc
+from scipy.optimize import brentq
+
+from . import model
+from .case import Case
+
+RESIDUAL_TOL = 1e-8   # N, max-norm
+
+
+class EquilibriumError(RuntimeError):
+    """The static solve did not reach RESIDUAL_TOL."""
+
+
+def initial_guess(case: Case) -> np.ndarray:
+    """Nodes (NE+1, 2) at arc-length spacing l0 on the U (d_o <= L/2) or the catenary."""
+    L, d, ne = case.length, case.opening, case.n_elements
+    s = np.linspace(0.0, L, ne + 1)
+    if d <= 0.5 * L:
+        r = 0.5 * d
+        h = 0.5 * (L - math.pi * r)
+        X = np.empty((ne + 1, 2))
+        down, arc = s <= h, (s > h) & (s < h + math.pi * r)
+        up = s >= h + math.pi * r
+        X[down] = np.column_stack([np.zeros(down.sum()), -s[down]])
+        phi = math.pi + (s[arc] - h) / r
+        X[arc] = np.column_stack([r + r * np.cos(phi), -h + r * np.sin(phi)])
+        X[up] = np.column_stack([np.full(up.sum(), d), -h + (s[up] - h - math.pi * r)])
+        return X
+    # catenary y = a cosh((x - d/2)/a) - a cosh(d/(2a)) of length L
+    a = brentq(lambda a: 2 * a * math.sinh(d / (2 * a)) - L, d * 1e-3, 1e6 * L)
+    c = 0.5 * d
+    x = c + a * np.arcsinh(s / a + math.sinh(-c / a))
+    y = a * np.cosh((x - c) / a) - a * math.cosh(c / a)
+    return np.column_stack([x, y])
+
+
+class _Statics:
+    """Residual -f(x, 0) and tangent -df/dx on the positions of nodes 1..NE-1."""
+
+    def __init__(self, case: Case, p: np.ndarray, X: np.ndarray) -> None:
+        self.ne = ne = case.n_elements
+        self.p = p
+        self.m = model.lumped_masses(case.mass, ne)
+        self.X = X.copy()
+        self.V = np.zeros_like(X)
+        self.f = np.zeros_like(X)
+        nb = model.n_blocks(ne)
+        self.Kx = np.zeros((nb, 2, 2))
+        self.Kv = np.zeros((nb, 2, 2))
+        br, bc = model.block_pattern(ne)
+        free_r = (br >= 1) & (br <= ne - 1)
+        free_c = (bc >= 1) & (bc <= ne - 1)
+        rr = np.where(free_r & free_c, 2 * (br - 1), -1)[:, None] + np.array([0, 0, 1, 1])
+        cc = np.where(free_r & free_c, 2 * (bc - 1), -1)[:, None] + np.array([0, 1, 0, 1])
+        keep = (free_r & free_c)[:, None]
+        self.rows = np.where(keep, rr, -1).ravel().astype(PETSc.IntType)
+        self.cols = np.where(keep, cc, -1).ravel().astype(PETSc.IntType)
+
+    def set_free(self, u: np.ndarray) -> None:
+        self.X[1:-1] = u.reshape(-1, 2)
+
+    def residual(self, snes, U, R) -> None:
+        self.set_free(U.getArray(readonly=True))
+        model.total_forces(self.X, self.V, self.p, self.m, self.f)
+        R.setArray(-self.f[1:-1].ravel())
+
+    def jacobian(self, snes, U, J, P) -> None:
+        self.set_free(U.getArray(readonly=True))
+        model.force_jacobian(self.X, self.V, self.p, self.Kx, self.Kv)
+        P.setValuesCOO(-self.Kx.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
+        if J != P:
+            J.assemble()
+
+    def max_residual(self) -> float:
+        model.total_forces(self.X, self.V, self.p, self.m, self.f)
+        return float(np.abs(self.f[1:-1]).max())
+
+
+def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
+    st = _Statics(case, p, X)
+    n = 2 * (st.ne - 1)
+    J = PETSc.Mat().create(comm=PETSc.COMM_SELF)
+    J.setSizes(n)
+    J.setType(PETSc.Mat.Type.SEQAIJ)
+    J.setPreallocationCOO(st.rows, st.cols)
+    tried = []
+    for snes_type in ("newtonls", "newtontr"):
+        snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
+        snes.setOptionsPrefix("eq_")
+        R = PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF)
+        snes.setFunction(st.residual, R)
+        snes.setJacobian(st.jacobian, J, J)
+        snes.setType(snes_type)
+        snes.setTolerances(rtol=0.0, atol=0.1 * RESIDUAL_TOL, stol=0.0, max_it=500)
+        snes.getKSP().setType("preonly")
+        snes.getKSP().getPC().setType("lu")
+        snes.setFromOptions()
+        U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
+        snes.solve(None, U)
+        st.set_free(U.getArray(readonly=True))
+        res = st.max_residual()
+        reason = snes.getConvergedReason()
+        info = {"snes_type": snes_type, "iterations": snes.getIterationNumber(),
+                "residual": res, "reason": reason}
+        if res <= RESIDUAL_TOL and np.all(np.isfinite(st.X)):
+            return st.X.copy(), info
+        tried.append(f"{snes_type}: reason {reason}, max residual {res:.3g} N "
+                     f"after {info['iterations']} iterations")
+    raise EquilibriumError("static equilibrium not found: " + "; ".join(tried))
+
+
+def solve_equilibrium(case: Case) -> tuple[np.ndarray, dict]:
+    """Rest shape (NE+1, 2) with O at (0, 0) and P at (d_o, 0); residual <= 1e-8 N."""
+    params = case.model_params()
+    X = initial_guess(case)
+    stages = {}
+    if params["gap"] > 0.0:
+        X, stages["gap_free"] = _solve(case, model.pack({**params, "gap": 0.0}), X)
+    X, stages["full"] = _solve(case, model.pack(params), X)
+    return X, stages

@@ -1,0 +1,111 @@
+"""Phase metrics of a finished run (paper section 4; MODEL.md, 'Phases and what to measure').
+
+These names and units are used by every output: the case file's
+``/metrics``, the sweep dataset's variables and the figures.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import model
+from .case import Case
+from .problem import Trajectory
+
+# name -> (units, long_name)
+METRICS: dict[str, tuple[str, str]] = {
+    "t_fall": ("s", "fall time: tip vertical velocity first turns positive"),
+    "fall_ratio": ("1", "t_fall / sqrt(2 L / g)"),
+    "y_tip_min": ("m", "lowest tip height"),
+    "v_tip_max": ("m s-1", "peak tip speed before t_fall"),
+    "t_vmax": ("s", "time of peak tip speed"),
+    "a_tip_max": ("m s-2", "peak tip acceleration magnitude"),
+    "t_amax": ("s", "time of peak tip acceleration"),
+    "tension_max": ("N", "peak force on the support |F_O|"),
+    "t_tension_max": ("s", "time of peak |F_O|"),
+    "tension_ratio": ("1", "tension_max / (M g)"),
+    "fx_max": ("N", "peak horizontal support force |F_Ox|"),
+    "t_fx_max": ("s", "time of peak |F_Ox|"),
+    "fy_max": ("N", "peak vertical support force |F_Oy|"),
+    "t_fy_max": ("s", "time of peak |F_Oy|"),
+    "whip_duration": ("s", "t_fall - t_vmax"),
+    "lead_over_free_fall": ("1", "largest (y_ff - y_tip) / L before t_fall"),
+    "rebound_height": ("m", "highest tip rise after t_fall above y_tip_min"),
+    "dissipated_fraction": ("1", "dissipated work at t_fall over released potential energy"),
+    "energy_error": ("1", "max |E(t) + W_d(t) - E(0)| over released potential energy"),
+}
+
+
+def frame_energies(case: Case, traj: Trajectory) -> dict[str, np.ndarray]:
+    """Kinetic, gravity, axial, bending energy and dissipated work at the frames."""
+    p = model.pack(case.model_params())
+    m = model.lumped_masses(case.mass, case.n_elements)
+    out = model.energies(traj.position, traj.velocity, p, m)
+    out["dissipated"] = traj.dissipated
+    return out
+
+
+def potential(e: dict[str, np.ndarray]) -> np.ndarray:
+    return e["gravity"] + e["axial"] + e["bending"]
+
+
+def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict[str, float]:
+    """All :data:`METRICS` of one run; NaN where the run did not reach the phase."""
+    nan = math.nan
+    t = traj.time
+    y_tip = traj.position[:, -1, 1]
+    t_fall = traj.t_fall
+    fell = not math.isnan(t_fall)
+    ex = traj.extrema
+
+    def best(name: str) -> tuple[float, float]:
+        return ex.get(name, (nan, nan))
+
+    v_max, t_vmax = best("v_tip")
+
+    before = t <= t_fall if fell else np.ones_like(t, dtype=bool)
+    y_ff = -0.5 * case.g * t[before] ** 2
+    lead = float(np.max((y_ff - y_tip[before]) / case.length)) if before.any() else nan
+
+    y_min = float(traj.tip_at_fall[1]) if fell else float(np.min(y_tip))
+    a_max, t_amax = best("a_tip")
+    ten, t_ten = best("tension")
+    fx, t_fx = best("fx")
+    fy, t_fy = best("fy")
+    y_up = best("y_after_fall")[0] if fell else nan
+
+    pot = potential(energy)
+    total = pot + energy["kinetic"]
+    if fell:
+        Xf, Vf = traj.state_at_fall
+        p = model.pack(case.model_params())
+        m = model.lumped_masses(case.mass, case.n_elements)
+        released = float(pot[0] - potential(model.energies(Xf, Vf, p, m)))
+        w_fall = traj.dissipated_at_fall
+    else:
+        released = float(np.max(pot[0] - pot))
+        w_fall = nan
+    closure = np.abs(total + energy["dissipated"] - total[0])
+    return {
+        "t_fall": t_fall,
+        "fall_ratio": t_fall / case.free_fall_time if fell else nan,
+        "y_tip_min": y_min,
+        "v_tip_max": v_max,
+        "t_vmax": t_vmax,
+        "a_tip_max": a_max,
+        "t_amax": t_amax,
+        "tension_max": ten,
+        "t_tension_max": t_ten,
+        "tension_ratio": ten / (case.mass * case.g),
+        "fx_max": fx,
+        "t_fx_max": t_fx,
+        "fy_max": fy,
+        "t_fy_max": t_fy,
+        "whip_duration": t_fall - t_vmax if fell else nan,
+        "lead_over_free_fall": lead,
+        "rebound_height": y_up - y_min if fell else nan,
+        "dissipated_fraction": w_fall / released if fell and released > 0 else nan,
+        "energy_error": float(closure.max() / released) if released > 0 else nan,
+    }

@@ -1,0 +1,438 @@
+"""The discrete Hencky-type chain of Markou et al. (2023): forces, Jacobian, energies.
+
+Pure numerics: positions ``X`` and velocities ``V`` of all NE + 1 nodes,
+arrays of shape (NE + 1, 2), in; forces, 2x2 Jacobian blocks, energies out.
+Nothing here knows about PETSc, files or which nodes are pinned: the callers
+drop the rows and columns of pinned nodes.
+
+The kernels are compiled with numba (no Python loop over beads at run time).
+Parameters travel as one float64 vector built by :func:`pack`; its slots are
+the ``P_*`` constants below.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numba
+import numpy as np
+
+# Slots of the parameter vector.
+(P_L0, P_KSO, P_KSC, P_GAP, P_C1, P_KD, P_VREF, P_CC, P_CD, P_N, P_EPS,
+ P_CAIR, P_G, P_STIFF, P_OMREF) = range(15)
+N_PARAMS = 15
+
+LAWS = ("linear", "stiffening")
+
+
+def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
+    """Parameter vector of the kernels from a mapping of MODEL.md's keys."""
+    p = np.zeros(N_PARAMS)
+    p[P_L0] = params["length"] / params["n_elements"]
+    p[P_KSO] = params["k_c"]
+    p[P_KSC] = params["k_contact"]
+    p[P_GAP] = params["gap"]
+    p[P_C1] = params["c1"]
+    p[P_KD] = params["k_d"]
+    p[P_VREF] = params["v_ref"]
+    p[P_CC] = params["c_c"]
+    p[P_CD] = params["c_d"]
+    p[P_N] = params["n"]
+    p[P_EPS] = params["eps"]
+    p[P_CAIR] = params["c_air"]
+    p[P_G] = params["g"]
+    p[P_STIFF] = 1.0 if params["axial_law"] == "stiffening" else 0.0
+    p[P_OMREF] = 1.0
+    return p
+
+
+def lumped_masses(mass: float, ne: int) -> np.ndarray:
+    """Nodal masses: M/NE inside, M/(2 NE) at both ends (MODEL.md, 'Unknowns')."""
+    m = np.full(ne + 1, mass / ne)
+    m[0] = m[-1] = mass / (2 * ne)
+    return m
+
+
+# --------------------------------------------------------------------------
+# Scalar constitutive laws (inlined into the kernels)
+
+@numba.njit(cache=True, inline="always")
+def _spring(l, lref, stiffening):
+    """Spring law s(l) and ds/dl: linear, or eq. 13's lambda - lambda^-2."""
+    if stiffening:
+        lam = l / lref
+        return lref * (lam - 1.0 / (lam * lam)) / 3.0, (1.0 + 2.0 / (lam * lam * lam)) / 3.0
+    return l - lref, 1.0
+
+
+@numba.njit(cache=True, inline="always")
+def _axial_elastic(l, p):
+    """Elastic tension N_c(l) and dN_c/dl with smooth gap contact (eqs. 13-16)."""
+    l0 = p[P_L0]
+    gap = p[P_GAP]
+    stiff = p[P_STIFF] != 0.0
+    if gap == 0.0:
+        s, ds = _spring(l, l0, stiff)
+        return p[P_KSO] * s, p[P_KSO] * ds
+    c1 = p[P_C1]
+    # stretching past taut, l_t = l0
+    st, dst = _spring(l, l0, stiff)
+    tt = np.tanh(c1 * (l - l0) / gap)
+    ht = 0.5 * (1.0 + tt)
+    dht = 0.5 * c1 / gap * (1.0 - tt * tt)
+    # pressing past contact, l_c = l0 - gap
+    lc = l0 - gap
+    sc, dsc = _spring(l, lc, stiff)
+    tc = np.tanh(-c1 * (l - lc) / gap)
+    hc = 0.5 * (1.0 + tc)
+    dhc = -0.5 * c1 / gap * (1.0 - tc * tc)
+    n = p[P_KSO] * st * ht + p[P_KSC] * sc * hc
+    dn = p[P_KSO] * (dst * ht + st * dht) + p[P_KSC] * (dsc * hc + sc * dhc)
+    return n, dn
+
+
+@numba.njit(cache=True, inline="always")
+def _power_law(z, n, eps):
+    """Regularised |z|^n sign(z) of eq. 12/19: S_n(z) = z (z^2 + eps^2)^((n-1)/2), S_n'."""
+    if n == 1.0:
+        return z, 1.0
+    r = z * z + eps * eps
+    return z * r ** (0.5 * (n - 1.0)), r ** (0.5 * (n - 3.0)) * (n * z * z + eps * eps)
+
+
+# --------------------------------------------------------------------------
+# Forces
+
+@numba.njit(cache=True)
+def internal_forces(X, V, p, f):
+    """Axial (eqs. 10-16) and bending (eqs. 17-22) nodal forces into ``f`` (overwritten)."""
+    ne = X.shape[0] - 1
+    f[:] = 0.0
+    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
+    for e in range(ne):
+        dx = X[e + 1, 0] - X[e, 0]
+        dy = X[e + 1, 1] - X[e, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        tx, ty = dx / l, dy / l
+        ldot = tx * (V[e + 1, 0] - V[e, 0]) + ty * (V[e + 1, 1] - V[e, 1])
+        nc, _ = _axial_elastic(l, p)
+        sd, _ = _power_law(ldot / vref, nexp, eps)
+        N = nc + kd * sd
+        f[e, 0] += N * tx
+        f[e, 1] += N * ty
+        f[e + 1, 0] -= N * tx
+        f[e + 1, 1] -= N * ty
+    cc, cd, omref = p[P_CC], p[P_CD], p[P_OMREF]
+    for i in range(1, ne):
+        ax = X[i, 0] - X[i - 1, 0]
+        ay = X[i, 1] - X[i - 1, 1]
+        bx = X[i + 1, 0] - X[i, 0]
+        by = X[i + 1, 1] - X[i, 1]
+        theta = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+        la2 = ax * ax + ay * ay
+        lb2 = bx * bx + by * by
+        gax, gay = -ay / la2, ax / la2          # dtheta/dx_{i-1}
+        gbx, gby = -by / lb2, bx / lb2          # dtheta/dx_{i+1}
+        gix, giy = -(gax + gbx), -(gay + gby)   # dtheta/dx_i
+        thdot = (gax * V[i - 1, 0] + gay * V[i - 1, 1] + gix * V[i, 0] + giy * V[i, 1]
+                 + gbx * V[i + 1, 0] + gby * V[i + 1, 1])
+        sd, _ = _power_law(thdot / omref, nexp, eps)
+        M = 2.0 * cc * np.tan(0.5 * theta) + cd * sd
+        f[i - 1, 0] -= M * gax
+        f[i - 1, 1] -= M * gay
+        f[i, 0] -= M * gix
+        f[i, 1] -= M * giy
+        f[i + 1, 0] -= M * gbx
+        f[i + 1, 1] -= M * gby
+
+
+@numba.njit(cache=True)
+def total_forces(X, V, p, m, f):
+    """All nodal forces f(x, v) of eq. 3: internal, gravity, quadratic air drag (eq. 5)."""
+    internal_forces(X, V, p, f)
+    g, cair = p[P_G], p[P_CAIR]
+    for i in range(X.shape[0]):
+        f[i, 1] -= m[i] * g
+        if cair != 0.0:
+            speed = np.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1])
+            f[i, 0] -= cair * speed * V[i, 0]
+            f[i, 1] -= cair * speed * V[i, 1]
+
+
+# --------------------------------------------------------------------------
+# Jacobian: a fixed list of 2x2 blocks (row node, column node)
+
+def block_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column nodes of the 2x2 blocks written by :func:`force_jacobian`.
+
+    Order: 4 blocks per element (aa, ab, ba, bb), 9 per interior node for
+    bending (rows i-1..i+1 by columns i-1..i+1), 1 per node for air drag.
+    Blocks repeat; assembly sums them.
+    """
+    e = np.arange(ne)
+    el_r = np.stack([e, e, e + 1, e + 1], axis=1).ravel()
+    el_c = np.stack([e, e + 1, e, e + 1], axis=1).ravel()
+    i = np.arange(1, ne)
+    loc = np.array([-1, 0, 1])
+    bd_r = (i[:, None, None] + loc[None, :, None] + 0 * loc[None, None, :]).ravel()
+    bd_c = (i[:, None, None] + 0 * loc[None, :, None] + loc[None, None, :]).ravel()
+    nodes = np.arange(ne + 1)
+    return (np.concatenate([el_r, bd_r, nodes]),
+            np.concatenate([el_c, bd_c, nodes]))
+
+
+@numba.njit(cache=True, inline="always")
+def _put(B, k, a00, a01, a10, a11):
+    B[k, 0, 0] = a00
+    B[k, 0, 1] = a01
+    B[k, 1, 0] = a10
+    B[k, 1, 1] = a11
+
+
+@numba.njit(cache=True)
+def force_jacobian(X, V, p, Kx, Kv):
+    """Blocks df_j/dx_k into ``Kx`` and df_j/dv_k into ``Kv`` in :func:`block_pattern` order.
+
+    Exact derivatives of :func:`total_forces` (gravity is constant).
+    """
+    ne = X.shape[0] - 1
+    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
+    for e in range(ne):
+        dx = X[e + 1, 0] - X[e, 0]
+        dy = X[e + 1, 1] - X[e, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        tx, ty = dx / l, dy / l
+        wx = V[e + 1, 0] - V[e, 0]
+        wy = V[e + 1, 1] - V[e, 1]
+        ldot = tx * wx + ty * wy
+        nc, dnc = _axial_elastic(l, p)
+        sd, dsd = _power_law(ldot / vref, nexp, eps)
+        N = nc + kd * sd
+        dnd = kd * dsd / vref
+        # d(ldot)/dx_b = (I - t t^T) w / l
+        pwx = (wx - ldot * tx) / l
+        pwy = (wy - ldot * ty) / l
+        gx = dnc * tx + dnd * pwx               # dN/dx_b
+        gy = dnc * ty + dnd * pwy
+        nl = N / l
+        # K = df_b/dx_b = -(t g^T) - N (I - t t^T) / l
+        k00 = -tx * gx - nl * (1.0 - tx * tx)
+        k01 = -tx * gy + nl * tx * ty
+        k10 = -ty * gx + nl * tx * ty
+        k11 = -ty * gy - nl * (1.0 - ty * ty)
+        # C = df_b/dv_b = -dN_d/dldot t t^T
+        c00 = -dnd * tx * tx
+        c01 = -dnd * tx * ty
+        c11 = -dnd * ty * ty
+        b = 4 * e
+        _put(Kx, b, k00, k01, k10, k11)
+        _put(Kx, b + 1, -k00, -k01, -k10, -k11)
+        _put(Kx, b + 2, -k00, -k01, -k10, -k11)
+        _put(Kx, b + 3, k00, k01, k10, k11)
+        _put(Kv, b, c00, c01, c01, c11)
+        _put(Kv, b + 1, -c00, -c01, -c01, -c11)
+        _put(Kv, b + 2, -c00, -c01, -c01, -c11)
+        _put(Kv, b + 3, c00, c01, c01, c11)
+
+    cc, cd, omref = p[P_CC], p[P_CD], p[P_OMREF]
+    g = np.empty((3, 2))
+    H = np.empty((3, 3, 2, 2))
+    dthd = np.empty((3, 2))
+    dM = np.empty((3, 2))
+    A = np.empty((2, 2))
+    Bm = np.empty((2, 2))
+    base = 4 * ne
+    for i in range(1, ne):
+        ax = X[i, 0] - X[i - 1, 0]
+        ay = X[i, 1] - X[i - 1, 1]
+        bx = X[i + 1, 0] - X[i, 0]
+        by = X[i + 1, 1] - X[i, 1]
+        theta = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+        la2 = ax * ax + ay * ay
+        lb2 = bx * bx + by * by
+        g[0, 0], g[0, 1] = -ay / la2, ax / la2
+        g[2, 0], g[2, 1] = -by / lb2, bx / lb2
+        g[1, 0], g[1, 1] = -(g[0, 0] + g[2, 0]), -(g[0, 1] + g[2, 1])
+        # A = d(perp(a)/|a|^2)/da, symmetric: the Hessian blocks of theta
+        A[0, 0] = 2.0 * ax * ay / (la2 * la2)
+        A[0, 1] = -1.0 / la2 + 2.0 * ay * ay / (la2 * la2)
+        A[1, 0] = 1.0 / la2 - 2.0 * ax * ax / (la2 * la2)
+        A[1, 1] = -2.0 * ax * ay / (la2 * la2)
+        Bm[0, 0] = 2.0 * bx * by / (lb2 * lb2)
+        Bm[0, 1] = -1.0 / lb2 + 2.0 * by * by / (lb2 * lb2)
+        Bm[1, 0] = 1.0 / lb2 - 2.0 * bx * bx / (lb2 * lb2)
+        Bm[1, 1] = -2.0 * bx * by / (lb2 * lb2)
+        for r in range(2):
+            for c in range(2):
+                H[0, 0, r, c] = -A[r, c]
+                H[0, 1, r, c] = A[r, c]
+                H[0, 2, r, c] = 0.0
+                H[1, 0, r, c] = A[r, c]
+                H[1, 1, r, c] = Bm[r, c] - A[r, c]
+                H[1, 2, r, c] = -Bm[r, c]
+                H[2, 0, r, c] = 0.0
+                H[2, 1, r, c] = -Bm[r, c]
+                H[2, 2, r, c] = Bm[r, c]
+        thdot = 0.0
+        for j in range(3):
+            thdot += g[j, 0] * V[i - 1 + j, 0] + g[j, 1] * V[i - 1 + j, 1]
+        th2 = np.tan(0.5 * theta)
+        M = 2.0 * cc * th2
+        dmc = cc * (1.0 + th2 * th2)
+        sd, dsd = _power_law(thdot / omref, nexp, eps)
+        M += cd * sd
+        dmd = cd * dsd / omref
+        # d(thetadot)/dx_k = sum_j H_jk^T v_j
+        for k in range(3):
+            for c in range(2):
+                s = 0.0
+                for j in range(3):
+                    s += H[j, k, 0, c] * V[i - 1 + j, 0] + H[j, k, 1, c] * V[i - 1 + j, 1]
+                dthd[k, c] = s
+                dM[k, c] = dmc * g[k, c] + dmd * s
+        b = base + 9 * (i - 1)
+        for j in range(3):
+            for k in range(3):
+                for r in range(2):
+                    for c in range(2):
+                        Kx[b, r, c] = -g[j, r] * dM[k, c] - M * H[j, k, r, c]
+                        Kv[b, r, c] = -dmd * g[j, r] * g[k, c]
+                b += 1
+
+    cair = p[P_CAIR]
+    b = base + 9 * (ne - 1)
+    for i in range(ne + 1):
+        _put(Kx, b + i, 0.0, 0.0, 0.0, 0.0)
+        vx, vy = V[i, 0], V[i, 1]
+        speed = np.sqrt(vx * vx + vy * vy)
+        if cair == 0.0 or speed == 0.0:
+            _put(Kv, b + i, 0.0, 0.0, 0.0, 0.0)
+        else:
+            # d(-c |v| v)/dv = -c (|v| I + v v^T / |v|)
+            _put(Kv, b + i, -cair * (speed + vx * vx / speed), -cair * vx * vy / speed,
+                 -cair * vx * vy / speed, -cair * (speed + vy * vy / speed))
+
+
+def n_blocks(ne: int) -> int:
+    """Length of the block list of :func:`force_jacobian`."""
+    return 4 * ne + 9 * (ne - 1) + ne + 1
+
+
+# --------------------------------------------------------------------------
+# Energies, dissipation, support force
+
+@numba.njit(cache=True)
+def dissipation_power(X, V, p):
+    """Power dissipated by the dashpots (eqs. 12, 19) and air drag: >= 0."""
+    ne = X.shape[0] - 1
+    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
+    cc, cd, omref, cair = p[P_CC], p[P_CD], p[P_OMREF], p[P_CAIR]
+    P = 0.0
+    for e in range(ne):
+        dx = X[e + 1, 0] - X[e, 0]
+        dy = X[e + 1, 1] - X[e, 1]
+        l = np.sqrt(dx * dx + dy * dy)
+        ldot = (dx * (V[e + 1, 0] - V[e, 0]) + dy * (V[e + 1, 1] - V[e, 1])) / l
+        sd, _ = _power_law(ldot / vref, nexp, eps)
+        P += kd * sd * ldot
+    for i in range(1, ne):
+        ax = X[i, 0] - X[i - 1, 0]
+        ay = X[i, 1] - X[i - 1, 1]
+        bx = X[i + 1, 0] - X[i, 0]
+        by = X[i + 1, 1] - X[i, 1]
+        la2 = ax * ax + ay * ay
+        lb2 = bx * bx + by * by
+        gax, gay = -ay / la2, ax / la2
+        gbx, gby = -by / lb2, bx / lb2
+        thdot = (gax * (V[i - 1, 0] - V[i, 0]) + gay * (V[i - 1, 1] - V[i, 1])
+                 + gbx * (V[i + 1, 0] - V[i, 0]) + gby * (V[i + 1, 1] - V[i, 1]))
+        sd, _ = _power_law(thdot / omref, nexp, eps)
+        P += cd * sd * thdot
+    if cair != 0.0:
+        for i in range(ne + 1):
+            s2 = V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1]
+            P += cair * s2 * np.sqrt(s2)
+    return P
+
+
+# Gauss-Legendre rule for the gap-contact energy integral
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
+_U_CLIP = 1.0 - 1e-15
+
+
+def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Elastic energy U(l) = int N_c dl of each element (eqs. 13-16), any array shape.
+
+    Without gap it is closed form. With gap, each term K s(l) H(z(l)) is
+    integrated by parts, U = K [S H - int S dH], and the remainder is taken
+    in u = tanh(c1 z), where dH = du/2 is flat, by Gauss-Legendre. The zero
+    is at the middle of the slack range, l = l0 - gap/2.
+    """
+    l = np.asarray(lengths, dtype=float)
+    l0, gap, c1 = p[P_L0], p[P_GAP], p[P_C1]
+    stiff = p[P_STIFF] != 0.0
+    if gap == 0.0:
+        return p[P_KSO] * _spring_energy(l, l0, stiff)
+    lmid = l0 - 0.5 * gap
+
+    def term(k, lref, sign):
+        # H = (1 + sign * u) / 2, u = tanh(c1 (l - lref) / gap)
+        def S(x):
+            return _spring_energy(x, lref, stiff)
+
+        def u_of(x):
+            return np.clip(np.tanh(c1 * (x - lref) / gap), -_U_CLIP, _U_CLIP)
+
+        u1, u0 = u_of(l), u_of(lmid)
+        half = 0.5 * (u1 - u0)
+        un = 0.5 * (u1 + u0)[..., None] + half[..., None] * _GL_X
+        ln = lref + gap * np.arctanh(un) / c1
+        integral = (S(ln) * _GL_W).sum(axis=-1) * half   # int S du
+        H1 = 0.5 * (1.0 + sign * u1)
+        H0 = 0.5 * (1.0 + sign * u0)
+        return k * (S(l) * H1 - S(lmid) * H0 - 0.5 * sign * integral)
+
+    return term(p[P_KSO], l0, 1.0) + term(p[P_KSC], l0 - gap, -1.0)
+
+
+def _spring_energy(l, lref, stiffening):
+    if stiffening:
+        lam = l / lref
+        return lref * lref * (0.5 * lam * lam + 1.0 / lam - 1.5) / 3.0
+    return 0.5 * (l - lref) ** 2
+
+
+def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict[str, np.ndarray]:
+    """Kinetic, gravity, axial and bending energy for frames ``X``, ``V`` of shape (..., NE+1, 2)."""
+    d = np.diff(X, axis=-2)
+    lengths = np.linalg.norm(d, axis=-1)
+    a, b = d[..., :-1, :], d[..., 1:, :]
+    theta = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(-1))
+    return {
+        "kinetic": 0.5 * (m * (V ** 2).sum(-1)).sum(-1),
+        "gravity": p[P_G] * (m * X[..., 1]).sum(-1),
+        "axial": axial_energy(lengths, p).sum(-1),
+        # U_b = -4 c_c ln cos(theta/2), the potential of eq. 20
+        "bending": (-4.0 * p[P_CC] * np.log(np.cos(0.5 * theta))).sum(-1),
+    }
+
+
+def support_force(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Force F_O the chain exerts on node O (element 0 and node 1's moment), frames (..., 2)."""
+    X = np.asarray(X, dtype=float)
+    V = np.asarray(V, dtype=float)
+    flat_x = X.reshape(-1, X.shape[-2], 2)
+    flat_v = V.reshape(-1, V.shape[-2], 2)
+    out = np.empty((flat_x.shape[0], 2))
+    _support_force_frames(flat_x, flat_v, p, out)
+    return out.reshape(X.shape[:-2] + (2,))
+
+
+@numba.njit(cache=True)
+def _support_force_frames(X, V, p, out):
+    # only elements 0, 1 and node 1 act on node 0: a three-node chain suffices
+    f = np.empty((3, 2))
+    for k in range(X.shape[0]):
+        internal_forces(X[k, :3], V[k, :3], p, f)
+        out[k, 0] = f[0, 0]
+        out[k, 1] = f[0, 1]

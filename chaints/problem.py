@@ -1,0 +1,357 @@
+"""The chain ODE (paper eqs. 2, 6, 7) as a PETSc TS problem.
+
+Unknowns are interleaved node by node, ``[x, y, vx, vy]`` for nodes 1..NE,
+so the Jacobian is banded (half-bandwidth 11). The implicit form
+
+    F(t, u, udot) = [xdot - v ; M vdot - f(x, v)] = 0
+
+has the Jacobian ``shift * diag(I, M) - [[0, I], [df/dx, df/dv]]``, assembled
+through PETSc's COO interface from the model's 2x2 blocks: the pattern is
+fixed once (exact preallocation) and each evaluation hands one value array.
+
+Events (TSEvent) locate t_fall (tip's vy turns positive) and the tip's
+speed maxima; frames at ``fps`` are interpolated from the TS (TSInterpolate),
+and the dissipated work is integrated over each step by Gauss quadrature of
+the interpolant, so that the energy ledger can be closed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from petsc4py import PETSc
+
+from . import model
+from .case import Case
+
+_GAUSS3 = (np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)]), np.array([5.0, 8.0, 5.0]) / 9.0)
+
+
+class WallTimeExceeded(RuntimeError):
+    """Raised from the TS monitor when the run is over ``max_wall``."""
+
+
+def _reason_names(enum: type) -> dict[int, str]:
+    return {v: k for k, v in vars(enum).items() if not k.startswith("_") and isinstance(v, int)}
+
+
+TS_REASONS = _reason_names(PETSc.TS.ConvergedReason)
+SNES_REASONS = _reason_names(PETSc.SNES.ConvergedReason)
+
+
+@dataclass
+class Trajectory:
+    """What one TS run produced: frames, tracked extrema, events and solver statistics."""
+
+    time: np.ndarray
+    position: np.ndarray          # (F, NE+1, 2)
+    velocity: np.ndarray          # (F, NE+1, 2)
+    tip_acceleration: np.ndarray  # (F, 2), from the model forces
+    support_force: np.ndarray     # (F, 2)
+    dissipated: np.ndarray        # (F,), work done by the dashpots and drag
+    t_fall: float
+    tip_at_fall: np.ndarray       # (2,)
+    dissipated_at_fall: float
+    state_at_fall: tuple[np.ndarray, np.ndarray] | None   # (X, V) at t_fall
+    extrema: dict[str, tuple[float, float]]   # name -> (value, time), over steps and frames
+    solver: dict[str, float | int | str]
+    status: str
+    reason: str
+
+
+@dataclass
+class _Tracker:
+    """Running maxima over every accepted step and frame."""
+
+    best: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    def offer(self, name: str, value: float, t: float) -> None:
+        if name not in self.best or value > self.best[name][0]:
+            self.best[name] = (float(value), float(t))
+
+
+class ChainProblem:
+    """IFunction/IJacobian of the free chain (node 0 pinned at O, nodes 1..NE free)."""
+
+    def __init__(self, case: Case) -> None:
+        self.case = case
+        self.ne = ne = case.n_elements
+        self.p = model.pack(case.model_params())
+        self.m = model.lumped_masses(case.mass, ne)
+        self.X = np.zeros((ne + 1, 2))
+        self.V = np.zeros((ne + 1, 2))
+        self.f = np.zeros((ne + 1, 2))
+        nb = model.n_blocks(ne)
+        # COO values: [-df/dx blocks | -df/dv blocks | diag(shift) | -I | shift*m]
+        self._coo = np.zeros(8 * nb + 6 * ne)
+        self._Kx = self._coo[: 4 * nb].reshape(nb, 2, 2)
+        self._Kv = self._coo[4 * nb: 8 * nb].reshape(nb, 2, 2)
+        self._diag_x = self._coo[8 * nb: 8 * nb + 2 * ne]
+        self._coo[8 * nb + 2 * ne: 8 * nb + 4 * ne] = -1.0
+        self._diag_v = self._coo[8 * nb + 4 * ne:]
+        self._m_v = np.repeat(self.m[1:], 2)
+        self.coo_rows, self.coo_cols = self._coo_pattern()
+        self.n_function = 0
+        self.n_jacobian = 0
+
+    @property
+    def size(self) -> int:
+        return 4 * self.ne
+
+    def _coo_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        ne = self.ne
+        br, bc = model.block_pattern(ne)
+        r = np.array([0, 0, 1, 1])
+        c = np.array([0, 1, 0, 1])
+
+        def base(nodes):  # first unknown of a node; -1 drops pinned node 0
+            return np.where(nodes > 0, 4 * (nodes - 1), -10**9)
+
+        rows = base(br)[:, None] + 2 + r          # v-rows of the row node
+        cx = base(bc)[:, None] + c                # x-columns of the column node
+        cv = cx + 2                               # v-columns
+        rows, cx, cv = (np.where(a < 0, -1, a).ravel() for a in (rows, cx, cv))
+        cx = np.where(rows < 0, -1, cx)
+        cv = np.where(rows < 0, -1, cv)
+        rows = np.where(cx < 0, -1, rows)
+        nodes = np.arange(1, ne + 1)
+        xi = (4 * (nodes - 1)[:, None] + np.array([0, 1])).ravel()
+        vi = xi.reshape(ne, 2) + 2
+        vi = vi.ravel()
+        all_rows = np.concatenate([rows, rows, xi, xi, vi])
+        all_cols = np.concatenate([cx, cv, xi, vi, vi])
+        return all_rows.astype(PETSc.IntType), all_cols.astype(PETSc.IntType)
+
+    def create_matrix(self) -> PETSc.Mat:
+        J = PETSc.Mat().create(comm=PETSc.COMM_SELF)
+        J.setSizes(self.size)
+        J.setType(PETSc.Mat.Type.SEQAIJ)
+        J.setPreallocationCOO(self.coo_rows, self.coo_cols)
+        return J
+
+    # -- state <-> nodes
+    def unpack(self, u: np.ndarray) -> None:
+        y = u.reshape(self.ne, 4)
+        self.X[1:] = y[:, :2]
+        self.V[1:] = y[:, 2:]
+
+    def pack_state(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+        y = np.empty((self.ne, 4))
+        y[:, :2] = X[1:]
+        y[:, 2:] = V[1:]
+        return y.ravel()
+
+    # -- TS callbacks
+    def ifunction(self, ts, t, U, Udot, F) -> None:
+        self.n_function += 1
+        self.unpack(U.getArray(readonly=True))
+        model.total_forces(self.X, self.V, self.p, self.m, self.f)
+        ud = Udot.getArray(readonly=True).reshape(self.ne, 4)
+        out = F.getArray().reshape(self.ne, 4)
+        out[:, :2] = ud[:, :2] - self.V[1:]
+        out[:, 2:] = self.m[1:, None] * ud[:, 2:] - self.f[1:]
+
+    def ijacobian(self, ts, t, U, Udot, shift, J, P) -> None:
+        self.n_jacobian += 1
+        self.unpack(U.getArray(readonly=True))
+        model.force_jacobian(self.X, self.V, self.p, self._Kx, self._Kv)
+        np.negative(self._coo[: 8 * model.n_blocks(self.ne)], out=self._coo[: 8 * model.n_blocks(self.ne)])
+        self._diag_x[:] = shift
+        np.multiply(self._m_v, shift, out=self._diag_v)
+        P.setValuesCOO(self._coo, addv=PETSc.InsertMode.INSERT_VALUES)
+        if J != P:
+            J.assemble()
+
+    # -- observables of a state
+    def tip_acceleration(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+        model.total_forces(X, V, self.p, self.m, self.f)
+        return self.f[-1] / self.m[-1]
+
+
+def apply_options(case: Case, ts: PETSc.TS) -> list[str]:
+    """Case keys, then the case's ``petsc:`` mapping, then the command line (already in the database).
+
+    Returns the option names this case inserted, to be removed after the run.
+    """
+    opts = PETSc.Options()
+    inserted = []
+    for key, value in case.petsc.items():
+        name = key.lstrip("-")
+        if not opts.hasName(name):
+            opts.setValue(name, "true" if value is True else "false" if value is False else str(value))
+            inserted.append(name)
+    ts.setType(case.ts_type)
+    ts.setTolerances(rtol=case.rtol, atol=case.atol)
+    ts.setMaxSteps(case.max_steps)
+    ts.setFromOptions()
+    return inserted
+
+
+def integrate(case: Case, X0: np.ndarray) -> Trajectory:
+    """Release the tip from the rest state ``X0`` (NE+1, 2) and integrate to ``t_end``."""
+    wall0 = time.perf_counter()
+    prob = ChainProblem(case)
+    ne = prob.ne
+    L, g = case.length, case.g
+    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
+    ts.setEquationType(PETSc.TS.EquationType.IMPLICIT)
+    F = PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF)
+    J = prob.create_matrix()
+    ts.setIFunction(prob.ifunction, F)
+    ts.setIJacobian(prob.ijacobian, J, J)
+    ts.setTime(0.0)
+    ts.setMaxTime(case.t_end)
+    ts.setTimeStep(1e-6)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    ts.setMaxSNESFailures(-1)
+    ts.setErrorIfStepFails(False)
+    inserted = apply_options(case, ts)
+
+    frame_dt = 1.0 / case.fps
+    frames_t: list[float] = []
+    frames_u: list[np.ndarray] = []
+    frames_w: list[float] = []
+    tracker = _Tracker()
+    state = {"W": 0.0, "t_fall": math.nan, "tip_at_fall": np.full(2, np.nan),
+             "W_at_fall": math.nan, "next_frame": 0, "at_fall": None}
+    work = PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF)
+    Xs = np.zeros((ne + 1, 2))
+    Vs = np.zeros((ne + 1, 2))
+    armed_depth = -0.01 * L
+
+    def nodes_of(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        y = u.reshape(ne, 4)
+        Xs[1:] = y[:, :2]
+        Vs[1:] = y[:, 2:]
+        return Xs, Vs
+
+    def observe(t: float, u: np.ndarray) -> None:
+        X, V = nodes_of(u)
+        a = prob.tip_acceleration(X, V)
+        tracker.offer("a_tip", float(np.hypot(*a)), t)
+        if math.isnan(state["t_fall"]):
+            tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
+        fo = model.support_force(X, V, prob.p)
+        tracker.offer("tension", float(np.hypot(*fo)), t)
+        tracker.offer("fx", abs(float(fo[0])), t)
+        tracker.offer("fy", abs(float(fo[1])), t)
+        if not math.isnan(state["t_fall"]) and t >= state["t_fall"]:
+            tracker.offer("y_after_fall", float(X[-1, 1]), t)
+
+    def work_between(ts_, a: float, b: float) -> float:
+        """Dissipated work over [a, b] in one step: 3-point Gauss on the TS interpolant."""
+        xg, wg = _GAUSS3
+        h = b - a
+        w = 0.0
+        for xk, wk in zip(xg, wg):
+            ts_.interpolate(a + 0.5 * h * (1.0 + xk), work)
+            X, V = nodes_of(work.getArray(readonly=True))
+            w += 0.5 * h * wk * model.dissipation_power(X, V, prob.p)
+            if math.isnan(state["t_fall"]):   # peak speed of the fall, before the whip ends it
+                tracker.offer("v_tip", float(np.hypot(*V[-1])), a + 0.5 * h * (1.0 + xk))
+        return w
+
+    def monitor(ts_, step, t, U) -> None:
+        u = U.getArray(readonly=True)
+        if step == 0:
+            frames_t.append(0.0)
+            frames_u.append(u.copy())
+            frames_w.append(0.0)
+            state["next_frame"] = 1
+            observe(t, u)
+            return
+        t0 = ts_.getPrevTime()
+        W0 = state["W"]
+        while state["next_frame"] * frame_dt <= t * (1 + 1e-12):
+            tf = state["next_frame"] * frame_dt
+            if tf >= t:
+                uf = u
+            else:
+                ts_.interpolate(tf, work)
+                uf = work.getArray(readonly=True).copy()
+            frames_t.append(tf)
+            frames_u.append(uf.copy())
+            frames_w.append(W0 + work_between(ts_, t0, tf))
+            observe(tf, uf)
+            state["next_frame"] += 1
+        state["W"] = W0 + work_between(ts_, t0, t)
+        observe(t, u)
+        if case.max_wall is not None and time.perf_counter() - wall0 > case.max_wall:
+            raise WallTimeExceeded(f"max_wall {case.max_wall} s exceeded at t = {t:.6g} s")
+
+    def indicator(ts_, t, U, fvalue) -> None:
+        X, V = nodes_of(U.getArray(readonly=True))
+        armed = X[-1, 1] < armed_depth
+        fvalue[0] = V[-1, 1] if armed else -1.0
+
+    def postevent(ts_, events, t, U, forward) -> None:
+        X, V = nodes_of(U.getArray(readonly=True))
+        for ev in events:
+            if ev == 0 and math.isnan(state["t_fall"]):
+                state["t_fall"] = float(t)
+                state["tip_at_fall"] = X[-1].copy()
+                state["at_fall"] = (X.copy(), V.copy())
+                tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
+                state["W_at_fall"] = state["W"]
+                tracker.offer("y_after_fall", float(X[-1, 1]), t)
+                if case.stop_after_fall is not None:
+                    ts_.setMaxTime(min(case.t_end, t + case.stop_after_fall))
+
+    ts.setMonitor(monitor)
+    ts.setEventHandler([1], [False], indicator, postevent)
+    ts.setEventTolerances(tol=1e-9)
+
+    X0 = np.asarray(X0, dtype=float)
+    U = PETSc.Vec().createWithArray(prob.pack_state(X0, np.zeros_like(X0)), comm=PETSc.COMM_SELF)
+    status, reason = "ok", ""
+    try:
+        ts.solve(U)
+    except WallTimeExceeded as err:
+        status, reason = "failed", str(err)
+    finally:
+        opts = PETSc.Options()
+        for name in inserted:
+            opts.delValue(name)
+    ts_reason = ts.getConvergedReason()
+    t_reached = ts.getTime()
+    if status == "ok":
+        if ts_reason < 0:
+            status = "failed"
+            reason = f"TS {TS_REASONS.get(ts_reason, ts_reason)} at t = {t_reached:.6g} s"
+            snes_reason = ts.getSNES().getConvergedReason()
+            if snes_reason < 0:
+                reason += f" (last SNES {SNES_REASONS.get(snes_reason, snes_reason)})"
+        elif ts_reason == PETSc.TS.ConvergedReason.CONVERGED_ITS and t_reached < ts.getMaxTime():
+            status, reason = "failed", f"max_steps {case.max_steps} reached at t = {t_reached:.6g} s"
+
+    snes = ts.getSNES()
+    solver = {
+        "ts_type": ts.getType(),
+        "steps": ts.getStepNumber(),
+        "rejected_steps": ts.getStepRejections(),
+        "snes_failures": ts.getSNESFailures(),
+        "snes_iterations": ts.getSNESIterations(),
+        "ksp_iterations": ts.getKSPIterations(),
+        "function_evals": prob.n_function,
+        "jacobian_evals": prob.n_jacobian,
+        "converged_reason": TS_REASONS.get(ts_reason, str(ts_reason)),
+        "t_reached": t_reached,
+        "wall_time": time.perf_counter() - wall0,
+    }
+    U_frames = np.array(frames_u).reshape(-1, ne, 4)
+    Xf = np.zeros((len(frames_t), ne + 1, 2))
+    Vf = np.zeros_like(Xf)
+    Xf[:, 1:] = U_frames[:, :, :2]
+    Vf[:, 1:] = U_frames[:, :, 2:]
+    acc = np.array([prob.tip_acceleration(Xf[k], Vf[k]) for k in range(len(frames_t))])
+    return Trajectory(
+        time=np.array(frames_t), position=Xf, velocity=Vf, tip_acceleration=acc,
+        support_force=model.support_force(Xf, Vf, prob.p), dissipated=np.array(frames_w),
+        t_fall=state["t_fall"], tip_at_fall=state["tip_at_fall"],
+        dissipated_at_fall=state["W_at_fall"], state_at_fall=state["at_fall"],
+        extrema=dict(tracker.best), solver=solver, status=status, reason=reason)

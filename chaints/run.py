@@ -1,0 +1,80 @@
+"""One case end to end: rest shape, release, metrics, case file.
+
+A simulation failure never raises: it comes back as ``status = "failed"``
+with a reason a user can act on, and the case file records it too.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__, casefile, metrics
+from .case import Case
+from .equilibrium import EquilibriumError, solve_equilibrium
+from .problem import integrate
+
+
+@dataclass
+class CaseResult:
+    """Outcome of one case: ``status`` is "ok" or "failed", ``reason`` says why."""
+
+    status: str
+    reason: str
+    metrics: dict[str, float]
+    solver: dict[str, Any]
+    path: Path | None = None
+
+
+def _nan_metrics() -> dict[str, float]:
+    return {k: math.nan for k in metrics.METRICS}
+
+
+def run_case(case: Case, output: str | Path | None = None,
+             extra_attrs: dict[str, Any] | None = None) -> CaseResult:
+    """Solve ``case``; write its HDF5 file to ``output`` when given.
+
+    PETSc options must already be in the options database
+    (:func:`chaints.petsc.init`); they apply to the TS, its SNES, KSP and PC.
+    """
+    wall0 = time.perf_counter()
+    arrays: dict[str, np.ndarray] = {}
+    solver: dict[str, Any] = {}
+    values = _nan_metrics()
+    try:
+        X0, eq = solve_equilibrium(case)
+        solver.update({f"equilibrium_{k}": v["residual"] for k, v in eq.items()})
+        traj = integrate(case, X0)
+        solver.update(traj.solver)
+        status, reason = traj.status, traj.reason
+        energy = metrics.frame_energies(case, traj)
+        values = metrics.compute(case, traj, energy)
+        arrays = {
+            "time": traj.time,
+            "nodes/position": traj.position,
+            "nodes/velocity": traj.velocity,
+            "tip/position": traj.position[:, -1],
+            "tip/velocity": traj.velocity[:, -1],
+            "tip/acceleration": traj.tip_acceleration,
+            "support/force": traj.support_force,
+            **{f"energy/{k}": v for k, v in energy.items()},
+        }
+    except EquilibriumError as err:
+        status, reason = "failed", f"equilibrium: {err}"
+    except Exception as err:  # a failed case is recorded, never fatal to a sweep
+        status = "failed"
+        last = traceback.extract_tb(err.__traceback__)[-1]
+        reason = f"{type(err).__name__}: {err} ({Path(last.filename).name}:{last.lineno})"
+    solver["wall_time"] = time.perf_counter() - wall0
+    path = None
+    if output is not None:
+        attrs = {"chaints_version": __version__, **(extra_attrs or {})}
+        path = casefile.write(output, params=case.resolved(), arrays=arrays, metrics=values,
+                              solver=solver, status=status, reason=reason, extra_attrs=attrs)
+    return CaseResult(status=status, reason=reason, metrics=values, solver=solver, path=path)
