@@ -75,8 +75,121 @@ def _print_summary(case_path: Path, res) -> None:
         print(f"  written: {res.path}")
 
 
+def _float_list(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _key_value(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key.strip(), value.strip()
+
+
+def _add_plot(sub) -> None:
+    p = sub.add_parser(
+        "plot", help="figures from case files or a sweep dataset",
+        description="Make one figure. KIND: sequence, kinematics, freefall, support, energy "
+                    "(case files .h5), map, convergence (a sweep dataset .nc), animate "
+                    "(one case file; GIF, or MP4 with ffmpeg). freefall also takes a dataset.")
+    p.add_argument("kind", help="figure kind")
+    p.add_argument("inputs", type=Path, nargs="+", help="case files (.h5) or one sweep dataset (.nc)")
+    p.add_argument("-o", "--output", type=Path,
+                   help="output file (default: <first input stem>_<kind>.png next to it)")
+    p.add_argument("--label", action="append", help="legend label per input (repeat, in order)")
+    g = p.add_argument_group("sequence")
+    g.add_argument("--times-ms", type=_float_list, metavar="T1,T2,...",
+                   help="frame times in ms (nearest frames; default: evenly spaced)")
+    g.add_argument("--panels", type=int, help="number of evenly spaced panels (default 8)")
+    g = p.add_argument_group("kinematics")
+    g.add_argument("--sg-window", type=int, help="Savitzky-Golay window in frames, odd (default 11)")
+    g.add_argument("--sg-order", type=int, help="Savitzky-Golay polynomial order (default 3)")
+    g.add_argument("--no-solver", dest="solver", action="store_false", default=None,
+                   help="do not overlay the solver's own velocity and acceleration")
+    g = p.add_argument_group("support")
+    g.add_argument("--zoom-ms", type=float, help="half-width of the zoom around the peak, ms (default 10)")
+    g = p.add_argument_group("map, convergence")
+    g.add_argument("--metric", help="metric variable (default fall_ratio)")
+    g.add_argument("--x", dest="x_key", help="swept key on the x axis")
+    g.add_argument("--y", dest="y_key", help="swept key on the y axis (map) or per line")
+    g.add_argument("--style", choices=["heatmap", "lines"], help="map style (default heatmap)")
+    g.add_argument("--select", type=_key_value, action="append", metavar="KEY=VALUE",
+                   help="fix a swept key at its nearest value (repeat)")
+    g.add_argument("--reference", type=float,
+                   help="reference value to mark (convergence; default: continuum 0.8472 "
+                        "for fall_ratio of a dissipation-free, gap-free case)")
+    g = p.add_argument_group("animate")
+    g.add_argument("--fps", type=float, help="frames per second of the animation (default 20)")
+    g.add_argument("--max-frames", type=int, help="at most this many frames (default 120)")
+
+
+def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    if petsc_args:
+        raise InputError(f"plot: unknown option {petsc_args[0]}")
+    from postprocess import make
+
+    options = {k: getattr(args, k) for k in ("times_ms", "panels", "sg_window", "sg_order",
+                                             "solver", "zoom_ms", "metric", "x_key", "y_key",
+                                             "style", "reference", "fps", "max_frames")}
+    options["select"] = dict(args.select) if args.select else None
+    for path in make(args.kind, args.inputs, args.output, labels=args.label, **options):
+        print(f"written: {path}")
+    return EXIT_OK
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="run a parameter study (MPI: mpiexec -n N chaints sweep ...)",
+                       description="Run every case of a study file into per-case HDF5 files and "
+                                   "one netCDF dataset. Cases already done are skipped. PETSc "
+                                   "options (e.g. -ts_type arkimex) may follow; they apply to "
+                                   "every case.")
+    p.add_argument("study", type=Path, help="study file (YAML)")
+    p.add_argument("-o", "--output", type=Path,
+                   help="output folder (default: the study's 'output', or next to the study)")
+    p.add_argument("--restart", action="store_true",
+                   help="recompute every case, even those already done (or failed)")
+    p.add_argument("--slice", metavar="K/M", dest="slice_spec",
+                   help="run only slice K of M (1 <= K <= M), e.g. for a job array; "
+                        "then build the dataset with 'chaints merge'")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or log lines")
+
+
+def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    from .sweep import main
+
+    return main(args.study, petsc_args=petsc_args, output=args.output, restart=args.restart,
+                slice_spec=args.slice_spec, progress=not args.no_progress)
+
+
+def _add_merge(sub) -> None:
+    p = sub.add_parser("merge", help="rebuild a study's dataset from its case files",
+                       description="Rebuild OUTPUT_DIR/<study>.nc from the case files in "
+                                   "OUTPUT_DIR (after a job array or a crash).")
+    p.add_argument("output_dir", type=Path, help="the sweep's output folder")
+    p.add_argument("--study", type=Path,
+                   help="study file (default: the study stored in the newest case file)")
+
+
+def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    from .options import init
+    from .sweep import history_line
+
+    init(petsc_args)
+    from .dataset import merge
+
+    path, study = merge(args.output_dir, history=history_line(), study_file=args.study)
+    print(f"dataset: {path}")
+    return EXIT_OK
+
+
 COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "run": (_add_run, _cmd_run),
+    "plot": (_add_plot, _cmd_plot),
+    "sweep": (_add_sweep, _cmd_sweep),
+    "merge": (_add_merge, _cmd_merge),
 }
 
 

@@ -90,36 +90,79 @@ class _Statics:
         return float(np.abs(self.f[1:-1]).max())
 
 
-def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
-    st = _Statics(case, p, X)
-    n = 2 * (st.ne - 1)
+def _matrix(st: _Statics) -> PETSc.Mat:
     J = PETSc.Mat().create(comm=PETSc.COMM_SELF)
-    J.setSizes(n)
+    J.setSizes(2 * (st.ne - 1))
     J.setType(PETSc.Mat.Type.SEQAIJ)
     J.setPreallocationCOO(st.rows, st.cols)
-    tried = []
-    for snes_type in ("newtonls", "newtontr"):
-        snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
-        snes.setOptionsPrefix("eq_")
-        R = PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF)
-        snes.setFunction(st.residual, R)
-        snes.setJacobian(st.jacobian, J, J)
-        snes.setType(snes_type)
-        snes.setTolerances(rtol=0.0, atol=0.1 * RESIDUAL_TOL, stol=0.0, max_it=500)
-        snes.getKSP().setType("preonly")
-        snes.getKSP().getPC().setType("lu")
-        snes.setFromOptions()
-        U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
-        snes.solve(None, U)
+    return J
+
+
+def _newton(st: _Statics, X: np.ndarray) -> tuple[int, int]:
+    """Line-search Newton on the analytic tangent; returns (SNES reason, iterations)."""
+    n = 2 * (st.ne - 1)
+    J = _matrix(st)
+    snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
+    snes.setOptionsPrefix("eq_")
+    snes.setFunction(st.residual, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
+    snes.setJacobian(st.jacobian, J, J)
+    snes.setType("newtonls")
+    snes.setTolerances(rtol=0.0, atol=0.1 * RESIDUAL_TOL, stol=0.0, max_it=100)
+    snes.getKSP().setType("preonly")
+    snes.getKSP().getPC().setType("lu")
+    snes.setFromOptions()
+    U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
+    snes.solve(None, U)
+    st.set_free(U.getArray(readonly=True))
+    return snes.getConvergedReason(), snes.getIterationNumber()
+
+
+def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
+    """Pseudo-transient continuation (TSPSEUDO) on u' = f(u): robust where Newton stalls."""
+    n = 2 * (st.ne - 1)
+    J = _matrix(st)
+    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
+    ts.setOptionsPrefix("eq_")
+    ts.setType(PETSc.TS.Type.PSEUDO)
+
+    def ifunction(ts_, t, U, Udot, F):
+        st.residual(None, U, F)
+        F.axpy(1.0, Udot)
+
+    def ijacobian(ts_, t, U, Udot, shift, A, P):
+        st.jacobian(None, U, A, P)
+        P.shift(shift)
+
+    def monitor(ts_, step, t, U):
         st.set_free(U.getArray(readonly=True))
+        if st.max_residual() <= 0.1 * RESIDUAL_TOL:
+            ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+
+    ts.setIFunction(ifunction, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
+    ts.setIJacobian(ijacobian, J, J)
+    ts.setMonitor(monitor)
+    ts.setTimeStep(1e-6)
+    ts.setMaxTime(1e30)
+    ts.setMaxSteps(5000)
+    ts.getSNES().getKSP().setType("preonly")
+    ts.getSNES().getKSP().getPC().setType("lu")
+    ts.setFromOptions()
+    U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
+    ts.solve(U)
+    st.set_free(U.getArray(readonly=True))
+    return ts.getConvergedReason(), ts.getStepNumber()
+
+
+def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
+    tried = []
+    for name, method in (("newtonls", _newton), ("pseudo", _pseudo)):
+        st = _Statics(case, p, X)
+        reason, its = method(st, X)
         res = st.max_residual()
-        reason = snes.getConvergedReason()
-        info = {"snes_type": snes_type, "iterations": snes.getIterationNumber(),
-                "residual": res, "reason": reason}
+        info = {"method": name, "iterations": its, "residual": res, "reason": reason}
         if res <= RESIDUAL_TOL and np.all(np.isfinite(st.X)):
             return st.X.copy(), info
-        tried.append(f"{snes_type}: reason {reason}, max residual {res:.3g} N "
-                     f"after {info['iterations']} iterations")
+        tried.append(f"{name}: reason {reason}, max residual {res:.3g} N after {its} iterations")
     raise EquilibriumError("static equilibrium not found: " + "; ".join(tried))
 
 

@@ -355,18 +355,22 @@ def dissipation_power(X, V, p):
     return P
 
 
-# Gauss-Legendre rule for the gap-contact energy integral
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
-_U_CLIP = 1.0 - 1e-15
+# Composite Gauss-Legendre rule on [-1, 1] for the gap-contact energy integral
+_GL_PANELS = 12
+_gx, _gw = np.polynomial.legendre.leggauss(12)
+_GL_X = ((np.arange(_GL_PANELS)[:, None] + 0.5 * (_gx + 1.0)) * 2.0 / _GL_PANELS - 1.0).ravel()
+_GL_W = np.tile(_gw / _GL_PANELS, _GL_PANELS)
+_REACH = 20.0   # sech^2 is below 1e-17 beyond 20 indicator widths
 
 
 def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Elastic energy U(l) = int N_c dl of each element (eqs. 13-16), any array shape.
 
     Without gap it is closed form. With gap, each term K s(l) H(z(l)) is
-    integrated by parts, U = K [S H - int S dH], and the remainder is taken
-    in u = tanh(c1 z), where dH = du/2 is flat, by Gauss-Legendre. The zero
-    is at the middle of the slack range, l = l0 - gap/2.
+    integrated by parts, U = K [S H - int S H' dl] with S the closed-form
+    antiderivative of s; H' is a sech^2 peak of width gap/c1, so the remainder
+    is a composite Gauss-Legendre sum over the peak. The zero of U is at the
+    middle of the slack range, l = l0 - gap/2.
     """
     l = np.asarray(lengths, dtype=float)
     l0, gap, c1 = p[P_L0], p[P_GAP], p[P_C1]
@@ -374,23 +378,22 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     if gap == 0.0:
         return p[P_KSO] * _spring_energy(l, l0, stiff)
     lmid = l0 - 0.5 * gap
+    width = gap / c1
 
     def term(k, lref, sign):
-        # H = (1 + sign * u) / 2, u = tanh(c1 (l - lref) / gap)
-        def S(x):
-            return _spring_energy(x, lref, stiff)
+        # H = (1 + tanh(sign c1 (l - lref) / gap)) / 2
+        def H(x):
+            return 0.5 * (1.0 + np.tanh(sign * (x - lref) / width))
 
-        def u_of(x):
-            return np.clip(np.tanh(c1 * (x - lref) / gap), -_U_CLIP, _U_CLIP)
-
-        u1, u0 = u_of(l), u_of(lmid)
-        half = 0.5 * (u1 - u0)
-        un = 0.5 * (u1 + u0)[..., None] + half[..., None] * _GL_X
-        ln = lref + gap * np.arctanh(un) / c1
-        integral = (S(ln) * _GL_W).sum(axis=-1) * half   # int S du
-        H1 = 0.5 * (1.0 + sign * u1)
-        H0 = 0.5 * (1.0 + sign * u0)
-        return k * (S(l) * H1 - S(lmid) * H0 - 0.5 * sign * integral)
+        lo = np.clip(np.minimum(l, lmid), lref - _REACH * width, lref + _REACH * width)
+        hi = np.clip(np.maximum(l, lmid), lref - _REACH * width, lref + _REACH * width)
+        half = 0.5 * (hi - lo)
+        x = (0.5 * (hi + lo))[..., None] + half[..., None] * _GL_X
+        t = np.tanh(sign * (x - lref) / width)
+        dH = 0.5 * sign / width * (1.0 - t * t)
+        integral = np.sign(l - lmid) * (_spring_energy(x, lref, stiff) * dH * _GL_W).sum(-1) * half
+        return k * (_spring_energy(l, lref, stiff) * H(l)
+                    - _spring_energy(lmid, lref, stiff) * H(lmid) - integral)
 
     return term(p[P_KSO], l0, 1.0) + term(p[P_KSC], l0 - gap, -1.0)
 
@@ -411,7 +414,11 @@ def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict
     return {
         "kinetic": 0.5 * (m * (V ** 2).sum(-1)).sum(-1),
         "gravity": p[P_G] * (m * X[..., 1]).sum(-1),
-        "axial": axial_energy(lengths, p).sum(-1),
+        # chunks of frames bound the quadrature's temporaries
+        "axial": np.concatenate([axial_energy(c, p).sum(-1).reshape(-1)
+                                 for c in np.array_split(lengths.reshape(-1, lengths.shape[-1]),
+                                                         max(1, lengths.size // 8192))]
+                                ).reshape(lengths.shape[:-1]),
         # U_b = -4 c_c ln cos(theta/2), the potential of eq. 20
         "bending": (-4.0 * p[P_CC] * np.log(np.cos(0.5 * theta))).sum(-1),
     }

@@ -172,23 +172,30 @@ class ChainProblem:
         return self.f[-1] / self.m[-1]
 
 
-def apply_options(case: Case, ts: PETSc.TS) -> list[str]:
+def apply_options(case: Case, ts: PETSc.TS) -> dict[str, str]:
     """Case keys, then the case's ``petsc:`` mapping, then the command line (already in the database).
 
-    Returns the option names this case inserted, to be removed after the run.
+    Returns the options database as it was, for :func:`restore_options` after
+    the run (PETSc may add names of its own, e.g. for deprecated aliases).
     """
     opts = PETSc.Options()
-    inserted = []
+    before = opts.getAll()
     for key, value in case.petsc.items():
         name = key.lstrip("-")
         if not opts.hasName(name):
             opts.setValue(name, "true" if value is True else "false" if value is False else str(value))
-            inserted.append(name)
     ts.setType(case.ts_type)
     ts.setTolerances(rtol=case.rtol, atol=case.atol)
     ts.setMaxSteps(case.max_steps)
     ts.setFromOptions()
-    return inserted
+    return before
+
+
+def restore_options(before: dict[str, str]) -> None:
+    """Drop every option added since ``before``: one case's options never reach the next."""
+    opts = PETSc.Options()
+    for name in set(opts.getAll()) - set(before):
+        opts.delValue(name)
 
 
 def integrate(case: Case, X0: np.ndarray) -> Trajectory:
@@ -210,7 +217,7 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
     ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
     ts.setMaxSNESFailures(-1)
     ts.setErrorIfStepFails(False)
-    inserted = apply_options(case, ts)
+    options_before = apply_options(case, ts)
 
     frame_dt = 1.0 / case.fps
     frames_t: list[float] = []
@@ -314,9 +321,7 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
     except WallTimeExceeded as err:
         status, reason = "failed", str(err)
     finally:
-        opts = PETSc.Options()
-        for name in inserted:
-            opts.delValue(name)
+        restore_options(options_before)
     ts_reason = ts.getConvergedReason()
     t_reached = ts.getTime()
     if status == "ok":

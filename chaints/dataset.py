@@ -1,0 +1,275 @@
+"""Case files of a study -> one xarray Dataset with CF attributes, written atomically; merge.
+
+The dataset ``<output>/<study name>.nc`` (netCDF4):
+
+* one dimension per swept key, named after it, with the swept values as
+  coordinate (``combine: product``); or one dimension ``case`` with every
+  swept key as a coordinate on it (``combine: zip``);
+* every metric of :data:`chaints.metrics.METRICS` (float, NaN when absent),
+  ``status`` ("ok", "failed" or "missing": no valid case file) and ``reason``,
+  the solver statistics and ``case_file`` (the case's HDF5 file name);
+* ``tip_y(..., time)`` and ``support_tension(..., time)`` on the union of
+  the frame times, NaN after a case ends;
+* the resolved parameters that are not swept as global attributes named
+  after the key, and ``Conventions``, ``title``, ``history``, versions and
+  ``study`` (the study file's text).
+
+Only one case's trajectories are in memory at a time: the summary variables
+go through xarray, then the time series are appended case by case with
+netCDF4 into the temporary file, which is renamed into place at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .case import UNITS, InputError
+from .study import Study, case_json, from_definition
+
+SOLVER_STATS: dict[str, tuple[str, str]] = {
+    "steps": ("1", "accepted time steps"),
+    "rejected_steps": ("1", "rejected time steps"),
+    "snes_iterations": ("1", "nonlinear (SNES) iterations"),
+    "ksp_iterations": ("1", "linear (KSP) iterations"),
+    "function_evals": ("1", "IFunction evaluations"),
+    "jacobian_evals": ("1", "IJacobian evaluations"),
+    "wall_time": ("s", "wall time of the case"),
+}
+SERIES: dict[str, tuple[str, str]] = {
+    "tip_y": ("m", "vertical position of the tip P"),
+    "support_tension": ("N", "tension at the fixed end |F_O|"),
+}
+TIME_DECIMALS = 12
+# casefile and metrics import petsc4py.PETSc (initialising PETSc): imported in the functions.   # frame times of different cases are matched after rounding
+
+
+def dataset_path(study: Study) -> Path:
+    return study.output / f"{study.name}.nc"
+
+
+def versions() -> dict[str, str]:
+    """chaints, PETSc, petsc4py, MPI library and mpi4py versions."""
+    import mpi4py
+    import petsc4py
+    from mpi4py import MPI
+    from petsc4py import PETSc
+
+    major, minor, sub = PETSc.Sys.getVersion()
+    return {"chaints_version": __version__,
+            "petsc_version": f"{major}.{minor}.{sub}",
+            "petsc4py_version": petsc4py.__version__,
+            "mpi_library": MPI.Get_library_version().splitlines()[0].strip(),
+            "mpi4py_version": mpi4py.__version__}
+
+
+def _attr(value: Any) -> Any:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, (dict, list, tuple)):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def _valid_summary(path: Path, want_json: str) -> dict | None:
+    from . import casefile
+
+    if not path.exists() or not casefile.is_complete(path):
+        return None
+    try:
+        s = casefile.read_summary(path)
+    except (OSError, KeyError, ValueError):
+        return None
+    return s if s["attrs"].get("case_json") == want_json else None
+
+
+def _read(path: Path, names: list[str]) -> dict[str, np.ndarray]:
+    from . import casefile
+
+    out = {}
+    for name in names:
+        try:
+            out.update(casefile.read_arrays(path, [name]))
+        except KeyError:
+            pass
+    return out
+
+
+def build(study: Study, *, history: str, petsc_options: list[str] | None = None,
+          path: str | Path | None = None) -> Path:
+    """Write the study's dataset from its case files; returns its path."""
+    import xarray as xr
+
+    from .metrics import METRICS
+
+    out = Path(path) if path is not None else dataset_path(study)
+    dims, shape = study.dims, study.shape
+    cases = study.cases
+    flat = {sc.index: (sc.sweep_index if study.combine == "product" else (sc.index,))
+            for sc in cases}
+
+    # 1. summaries (small) and the union of frame times
+    summaries: dict[int, dict | None] = {}
+    times = np.zeros(0)
+    for sc in cases:
+        s = _valid_summary(study.output / sc.filename, case_json(sc.case))
+        summaries[sc.index] = s
+        if s is not None:
+            t = _read(study.output / sc.filename, ["time"]).get("time")
+            if t is not None and t.size:
+                times = np.union1d(times, np.round(t, TIME_DECIMALS))
+
+    def grid(fill, dtype):
+        return np.full(shape, fill, dtype=dtype)
+
+    data: dict[str, np.ndarray] = {k: grid(np.nan, float) for k in (*METRICS, *SOLVER_STATS)}
+    status = grid("missing", object)
+    reason = grid("no complete case file", object)
+    files = grid("", object)
+    for sc in cases:
+        at = flat[sc.index]
+        files[at] = sc.filename
+        s = summaries[sc.index]
+        if s is None:
+            continue
+        status[at], reason[at] = s["status"], s["reason"]
+        for k in METRICS:
+            data[k][at] = s["metrics"].get(k, math.nan)
+        for k in SOLVER_STATS:
+            v = s["solver"].get(k)
+            data[k][at] = float(v) if isinstance(v, (int, float)) else math.nan
+
+    coords: dict[str, Any] = {}
+    for key, values in study.sweep.items():
+        units, long_name = UNITS[key]
+        dim = key if study.combine == "product" else "case"
+        arr = np.array(values, dtype=object if isinstance(values[0], str) else None)
+        coords[key] = xr.Variable(dim, arr, {"units": units, "long_name": long_name})
+    if study.combine == "zip":
+        coords["case"] = xr.Variable("case", np.arange(len(cases)),
+                                     {"long_name": "case number in the study"})
+    coords["time"] = xr.Variable("time", times, {"units": "s", "long_name": "time since release",
+                                                 "axis": "T"})
+
+    vars_: dict[str, Any] = {}
+    for k, (units, long_name) in METRICS.items():
+        vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
+    vars_["status"] = xr.Variable(dims, status, {"long_name": "case status: ok, failed or missing"})
+    vars_["reason"] = xr.Variable(dims, reason, {"long_name": "why a case failed"})
+    for k, (units, long_name) in SOLVER_STATS.items():
+        vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
+    vars_["case_file"] = xr.Variable(dims, files, {"long_name": "case file (HDF5) in the output folder"})
+
+    # resolved parameters that are not swept: global attributes when constant
+    attrs: dict[str, Any] = {"Conventions": "CF-1.10", "title": study.title,
+                             "history": history, "source": f"chaints {__version__}",
+                             "references": "Markou et al., Int. J. Non-Linear Mech. (2023), "
+                                           "doi:10.1016/j.ijnonlinmec.2022.104257",
+                             **versions(), "study_name": study.name, "combine": study.combine,
+                             "petsc_options": json.dumps(list(petsc_options or [])),
+                             "study": study.text}
+    resolved = [sc.case.resolved() for sc in cases]
+    for key in resolved[0]:
+        if key in study.sweep:
+            continue
+        vals = [r[key] for r in resolved]
+        if all(v == vals[0] for v in vals):
+            attrs[key] = _attr(vals[0])
+        else:  # follows a swept key (k_contact defaults to k_c): a variable
+            arr = grid(np.nan, float)
+            for sc, v in zip(cases, vals):
+                arr[flat[sc.index]] = math.nan if v is None else v
+            units, long_name = UNITS.get(key, ("", key))
+            vars_[key] = xr.Variable(dims, arr, {"units": units, "long_name": long_name})
+
+    ds = xr.Dataset(vars_, coords=coords, attrs=attrs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    try:
+        encoding = {k: {"_FillValue": None} for k in coords}
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
+        _append_series(tmp, study, flat, summaries, times)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _append_series(tmp: str, study: Study, flat: dict, summaries: dict, times: np.ndarray) -> None:
+    """Add ``tip_y`` and ``support_tension`` case by case (one trajectory in memory at a time)."""
+    import netCDF4
+
+    with netCDF4.Dataset(tmp, "a") as nc:
+        dims = (*study.dims, "time")
+        chunks = [1] * len(study.dims) + [max(1, len(times))]
+        var = {}
+        for name, (units, long_name) in SERIES.items():
+            v = nc.createVariable(name, "f8", dims, fill_value=np.nan, zlib=True, complevel=4,
+                                  chunksizes=chunks if len(times) else None)
+            v.units, v.long_name = units, long_name
+            var[name] = v
+        for sc in study.cases:
+            if summaries[sc.index] is None or not len(times):
+                continue
+            arr = _read(study.output / sc.filename, ["time", "tip/position", "support/force"])
+            if "time" not in arr or not arr["time"].size:
+                continue
+            pos = np.searchsorted(times, np.round(arr["time"], TIME_DECIMALS))
+            at = tuple(flat[sc.index])
+            for name, values in (("tip_y", arr.get("tip/position")),
+                                 ("support_tension", arr.get("support/force"))):
+                if values is None:
+                    continue
+                values = values[:, 1] if name == "tip_y" else np.hypot(values[:, 0], values[:, 1])
+                row = np.full(len(times), np.nan)
+                row[pos] = values
+                var[name][at] = row
+
+
+def merge(output_dir: str | Path, *, history: str, study_file: str | Path | None = None) -> tuple[Path, Study]:
+    """Rebuild the dataset of the study in ``output_dir`` from its case files alone.
+
+    The study is the one stored in the most recently written complete case
+    file (``study_definition`` and ``study`` attributes), unless
+    ``study_file`` names it.
+    """
+    from . import casefile
+    from .study import load_study
+
+    output_dir = Path(output_dir)
+    if not output_dir.is_dir():
+        raise InputError(f"{output_dir}: no such folder")
+    if study_file is not None:
+        study = load_study(study_file, output=output_dir)
+    else:
+        newest = None
+        for p in output_dir.glob("case-*.h5"):
+            if not casefile.is_complete(p):
+                continue
+            try:
+                attrs = casefile.read_summary(p)["attrs"]
+            except (OSError, KeyError, ValueError):
+                continue
+            if "study_definition" not in attrs:
+                continue
+            key = p.stat().st_mtime
+            if newest is None or key > newest[0]:
+                newest = (key, attrs)
+        if newest is None:
+            raise InputError(f"{output_dir}: no complete case file of a chaints sweep "
+                             "(case-*.h5 with a study_definition attribute)")
+        attrs = newest[1]
+        study = from_definition(json.loads(attrs["study_definition"]), output=output_dir,
+                                text=attrs.get("study", ""), source=str(output_dir))
+    return build(study, history=history), study

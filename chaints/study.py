@@ -1,0 +1,347 @@
+"""The study schema: a base case, swept keys, how they combine; expanded into cases.
+
+A study file (YAML) is a mapping::
+
+    title: free text (optional)
+    base: {opening: 0.045, t_end: 0.7}   # a case mapping, or the path of a case file
+    sweep:                               # case key -> values
+      n: [0, 0.5, 1]                     #   a list, or
+      opening: {start: 0.01, stop: 0.9, num: 12}             # linspace, or
+      k_d: {start: 1e5, stop: 1e7, num: 5, log: true}        # geomspace
+    combine: product                     # (default) or zip
+    output: n_sweep                      # folder (default: next to the study, named after it)
+
+Relative paths (``base`` as a file, ``output``) are taken from the study
+file's folder. Everything is validated before anything runs: every error is
+one :class:`~chaints.case.InputError` line naming the key, the value and
+what is allowed. Each expanded case is a validated :class:`~chaints.case.Case`.
+
+A case is named by a hash of its resolved parameters (:func:`case_hash`),
+so its file ``case-<12 hex>.h5`` does not depend on the study it came from
+nor on its position in the sweep. PETSc command-line options are solver
+options, not parameters, and are not part of the hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Mapping, get_origin
+
+import numpy as np
+
+from .case import Case, InputError, make_case, read_yaml
+
+STUDY_KEYS = ("title", "base", "sweep", "combine", "output")
+COMBINE = ("product", "zip")
+RANGE_KEYS = ("start", "stop", "num", "log")
+NOT_SWEEPABLE = ("petsc",)
+
+
+def case_json(case: Case) -> str:
+    """Canonical JSON of ``case.resolved()``: sorted keys, no spaces, exact floats."""
+    return json.dumps(case.resolved(), sort_keys=True, separators=(",", ":"))
+
+
+def case_hash(case: Case) -> str:
+    """First 12 hex digits of the sha256 of :func:`case_json`."""
+    return hashlib.sha256(case_json(case).encode()).hexdigest()[:12]
+
+
+def case_filename(case: Case) -> str:
+    return f"case-{case_hash(case)}.h5"
+
+
+def estimated_cost(case: Case) -> float:
+    """Relative cost of a case, for "most expensive first" and for slices.
+
+    A simple model fitted by eye to measured runs: the work grows like
+    NE^1.5 (more, stiffer modes: more steps, each O(NE)), linearly with the
+    simulated time (``t_end``, or about 0.95 t_ff + ``stop_after_fall`` when
+    the run stops after the fall), and Coulomb-like dissipation (n near 0)
+    makes the system stiffer: about 3.5 times the steps of n = 1 at n = 0.
+    Only the ordering matters.
+    """
+    t_sim = case.t_end
+    if case.stop_after_fall is not None:
+        t_sim = min(t_sim, 0.95 * case.free_fall_time + case.stop_after_fall)
+    return case.n_elements ** 1.5 * t_sim * (1.0 + 2.5 * (1.0 - case.n))
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    """One case of a study: its place in the sweep and its validated parameters."""
+
+    index: int                      # flat position in the expansion (C order)
+    sweep_index: tuple[int, ...]    # position along each dimension (zip: one)
+    coords: dict[str, Any]          # swept key -> resolved value
+    case: Case
+    hash: str
+    cost: float
+
+    @property
+    def filename(self) -> str:
+        return f"case-{self.hash}.h5"
+
+    def label(self) -> str:
+        return " ".join(f"{k}={_fmt(v)}" for k, v in self.coords.items())
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+@dataclass
+class Study:
+    """A validated study: base values, sweep lists (resolved), combination, output folder."""
+
+    name: str
+    title: str
+    base: dict[str, Any]                 # the base case mapping (as given, file resolved)
+    sweep: dict[str, list[Any]]          # key -> resolved values, in file order
+    combine: str
+    output: Path
+    text: str = ""                       # the study file's text
+    source: str = "study"
+    cases: list[StudyCase] = field(default_factory=list)
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """Dataset dimensions: the swept keys (product) or ``("case",)`` (zip)."""
+        return tuple(self.sweep) if self.combine == "product" else ("case",)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        if self.combine == "product":
+            return tuple(len(v) for v in self.sweep.values())
+        return (len(self.cases),)
+
+    def definition(self) -> dict[str, Any]:
+        """What :func:`from_definition` needs to rebuild the expansion (stored in case files)."""
+        return {"name": self.name, "title": self.title, "base": self.base,
+                "sweep": self.sweep, "combine": self.combine}
+
+    def definition_json(self) -> str:
+        return json.dumps(self.definition(), sort_keys=True, separators=(",", ":"))
+
+    def slice(self, k: int, m: int) -> list[StudyCase]:
+        """Slice ``k`` of ``m`` (1 <= k <= m): cases dealt to balance the estimated cost.
+
+        Greedy longest-first: cases in decreasing cost go to the slice with
+        the least total so far (ties to the lowest slice). Deterministic, so
+        every job-array task computes the same partition on its own.
+        """
+        if not (isinstance(k, int) and isinstance(m, int) and 1 <= k <= m):
+            raise InputError(f"--slice: value {k}/{m} is not allowed: must be K/M with 1 <= K <= M")
+        totals = [0.0] * m
+        mine = []
+        for sc in by_cost(self.cases):
+            j = min(range(m), key=lambda i: (totals[i], i))
+            totals[j] += sc.cost
+            if j == k - 1:
+                mine.append(sc)
+        return sorted(mine, key=lambda sc: sc.index)
+
+
+def by_cost(cases: list[StudyCase]) -> list[StudyCase]:
+    """Most expensive first; ties in study order."""
+    return sorted(cases, key=lambda sc: (-sc.cost, sc.index))
+
+
+def parse_slice(text: str) -> tuple[int, int]:
+    """``"K/M"`` -> (K, M) with 1 <= K <= M."""
+    try:
+        k, m = (int(x) for x in str(text).split("/"))
+    except ValueError:
+        raise InputError(f"--slice: value {text!r} is not allowed: must be K/M, e.g. 1/4") from None
+    if not 1 <= k <= m:
+        raise InputError(f"--slice: value {text!r} is not allowed: must be K/M with 1 <= K <= M")
+    return k, m
+
+
+# ---------------------------------------------------------------- validation
+
+def _kind(key: str) -> str:
+    ann = Case.model_fields[key].annotation
+    if ann is int:
+        return "int"
+    if ann is str or get_origin(ann) is Literal:
+        return "str"
+    return "float"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _values(src: str, key: str, spec: Any) -> list[Any]:
+    """The values of one swept key, from a list or a ``{start, stop, num[, log]}`` range."""
+    where = f"{src}: sweep.{key}"
+    if isinstance(spec, list):
+        if not spec:
+            raise InputError(f"{where}: value [] is not allowed: give at least one value")
+        for v in spec:
+            if v is None or isinstance(v, (list, dict, bool)):
+                raise InputError(f"{where}: value {v!r} is not allowed: sweep values must be "
+                                 "numbers or strings")
+        return list(spec)
+    if isinstance(spec, Mapping):
+        extra = [k for k in spec if k not in RANGE_KEYS]
+        if extra:
+            raise InputError(f"{where}: unknown range key '{extra[0]}'; allowed: start, stop, num, log")
+        for k in ("start", "stop", "num"):
+            if k not in spec:
+                raise InputError(f"{where}: range {dict(spec)!r} is missing '{k}': "
+                                 "a range is {start, stop, num} with optional log: true")
+        start, stop, num, log = spec["start"], spec["stop"], spec["num"], spec.get("log", False)
+        for k, v in (("start", start), ("stop", stop)):
+            if not _is_number(v) or not math.isfinite(v):
+                raise InputError(f"{where}.{k}: value {v!r} is not allowed: must be a finite number")
+        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
+            raise InputError(f"{where}.num: value {num!r} is not allowed: must be an integer >= 1")
+        if not isinstance(log, bool):
+            raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
+        if _kind(key) == "str":
+            raise InputError(f"{where}: a range is not allowed for a text key: give a list")
+        if log:
+            if start <= 0 or stop <= 0:
+                raise InputError(f"{where}: range {dict(spec)!r} is not allowed: log: true needs "
+                                 "start > 0 and stop > 0")
+            vals = np.geomspace(start, stop, num)
+        else:
+            vals = np.linspace(start, stop, num)
+        if _kind(key) == "int":
+            out = [int(round(v)) for v in vals]
+            if len(set(out)) != len(out):
+                raise InputError(f"{where}: range {dict(spec)!r} is not allowed: rounding to "
+                                 f"integers gives repeated values {out}")
+            return out
+        return [float(v) for v in vals]
+    raise InputError(f"{where}: value {spec!r} is not allowed: give a list of values or "
+                     "{start, stop, num} (with optional log: true)")
+
+
+def load_study(path: str | Path, output: str | Path | None = None) -> Study:
+    """Read and validate a study file and expand it into cases (nothing runs)."""
+    path = Path(path)
+    data = read_yaml(path)
+    text = path.read_text()
+    return make_study(data, source=str(path), base_dir=path.parent, name=path.stem,
+                      text=text, output=output)
+
+
+def make_study(data: Any, *, source: str = "study", base_dir: str | Path = ".",
+               name: str = "study", text: str = "", output: str | Path | None = None) -> Study:
+    """Validate a study mapping (see the module doc) into a :class:`Study` with its cases."""
+    src = source
+    base_dir = Path(base_dir)
+    if not isinstance(data, Mapping):
+        raise InputError(f"{src}: expected a mapping with keys {', '.join(STUDY_KEYS)}, "
+                         f"got {type(data).__name__}")
+    for key in data:
+        if key not in STUDY_KEYS:
+            raise InputError(f"{src}: unknown key '{key}'; allowed keys: {', '.join(STUDY_KEYS)}")
+    title = data.get("title", name)
+    if not isinstance(title, str):
+        raise InputError(f"{src}: title: value {title!r} is not allowed: must be text")
+
+    base = data.get("base", {})
+    if base is None:
+        base = {}
+    if isinstance(base, str):
+        base_path = base_dir / base
+        try:
+            base = read_yaml(base_path)
+        except InputError as err:
+            raise InputError(f"{src}: base: {err}") from None
+        if base is None:
+            base = {}
+        if not isinstance(base, Mapping):
+            raise InputError(f"{src}: base file {base_path}: expected a mapping of case keys, "
+                             f"got {type(base).__name__}")
+    elif not isinstance(base, Mapping):
+        raise InputError(f"{src}: base: value {base!r} is not allowed: must be a case mapping "
+                         "or the path of a case file")
+    base = dict(base)
+    make_case(base, source=f"{src}: base")
+
+    sweep_spec = data.get("sweep")
+    if not isinstance(sweep_spec, Mapping) or not sweep_spec:
+        raise InputError(f"{src}: sweep: value {sweep_spec!r} is not allowed: must be a mapping "
+                         "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]}")
+    for key in sweep_spec:
+        if key not in Case.model_fields:
+            raise InputError(f"{src}: sweep: unknown case key '{key}'; allowed: "
+                             + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE))
+        if key in NOT_SWEEPABLE:
+            raise InputError(f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
+                             "options); sweep ts_type, rtol, atol or give PETSc options on "
+                             "the command line")
+    raw = {key: _values(src, key, spec) for key, spec in sweep_spec.items()}
+
+    combine = data.get("combine", "product")
+    if combine not in COMBINE:
+        raise InputError(f"{src}: combine: value {combine!r} is not allowed: must be one of "
+                         + ", ".join(COMBINE))
+    if combine == "zip":
+        lengths = {k: len(v) for k, v in raw.items()}
+        if len(set(lengths.values())) > 1:
+            raise InputError(f"{src}: combine: zip needs lists of equal length, got "
+                             + ", ".join(f"{k}: {n}" for k, n in lengths.items()))
+
+    out = output if output is not None else data.get("output", name)
+    if not isinstance(out, (str, Path)) or not str(out):
+        raise InputError(f"{src}: output: value {out!r} is not allowed: must be a folder path")
+    out = Path(out) if output is not None else base_dir / out
+
+    study = Study(name=name, title=title, base=base, sweep={}, combine=combine,
+                  output=out, text=text, source=src)
+    _expand(study, raw)
+    return study
+
+
+def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
+    """Validate every case; resolve the sweep values (e.g. ``0`` -> ``0.0`` for a float key)."""
+    keys = list(raw)
+    if study.combine == "product":
+        combos = [(idx, tuple(raw[k][i] for k, i in zip(keys, idx)))
+                  for idx in itertools.product(*(range(len(raw[k])) for k in keys))]
+    else:
+        combos = [((i,), tuple(raw[k][i] for k in keys)) for i in range(len(raw[keys[0]]))]
+    resolved: dict[str, list[Any]] = {k: [None] * len(raw[k]) for k in keys}
+    seen: dict[str, StudyCase] = {}
+    cases = []
+    for flat, (idx, vals) in enumerate(combos):
+        values = dict(zip(keys, vals))
+        label = ", ".join(f"{k}={v!r}" for k, v in values.items())
+        case = make_case({**study.base, **values}, source=f"{study.source}: sweep case {label}")
+        res = case.resolved()
+        coords = {k: res[k] for k in keys}
+        if study.combine == "product":
+            for k, i in zip(keys, idx):
+                resolved[k][i] = coords[k]
+        h = case_hash(case)
+        if h in seen:
+            raise InputError(f"{study.source}: sweep: case {label} is not allowed: it repeats "
+                             f"case {seen[h].label()} (same resolved parameters)")
+        sc = StudyCase(index=flat, sweep_index=tuple(idx), coords=coords, case=case, hash=h,
+                       cost=estimated_cost(case))
+        seen[h] = sc
+        cases.append(sc)
+    if study.combine == "zip":
+        resolved = {k: [sc.coords[k] for sc in cases] for k in keys}
+    study.sweep = resolved
+    study.cases = cases
+
+
+def from_definition(defn: Mapping[str, Any], *, output: str | Path, text: str = "",
+                    source: str = "study") -> Study:
+    """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files)."""
+    study = Study(name=defn["name"], title=defn.get("title", defn["name"]), base=dict(defn["base"]),
+                  sweep={}, combine=defn["combine"], output=Path(output), text=text, source=source)
+    _expand(study, {k: list(v) for k, v in defn["sweep"].items()})
+    return study

@@ -1,0 +1,82 @@
+"""Figure kinds and the one entry point, :func:`make`, behind ``chaints plot``.
+
+========== ====================== ======================================
+kind       inputs                 figure
+========== ====================== ======================================
+sequence   one case file          unfolding sequence (paper Figs. 8, 9, 15)
+kinematics case files             tip kinematics (Figs. 10-13)
+freefall   case files or dataset  fall against free fall (Fig. 16)
+support    case files             support force |F_O|/(Mg), components
+energy     one case file          energy ledger, stacked, dissipated work
+map        one sweep dataset      a metric over two swept keys
+convergence one sweep dataset     a metric against n_elements
+animate    one case file          GIF (or MP4 with ffmpeg) + poster PNG
+========== ====================== ======================================
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Sequence
+
+from chaints.case import InputError
+
+from . import io
+
+# kind -> (module, what the inputs must be: 'case', 'cases', 'dataset', 'any', default suffix)
+KINDS: dict[str, tuple[str, str, str]] = {
+    "sequence": ("sequence", "case", ".png"),
+    "kinematics": ("kinematics", "cases", ".png"),
+    "freefall": ("freefall", "any", ".png"),
+    "support": ("support", "cases", ".png"),
+    "energy": ("energy", "case", ".png"),
+    "map": ("maps", "dataset", ".png"),
+    "convergence": ("maps", "dataset", ".png"),
+    "animate": ("animate", "case", ".gif"),
+}
+
+
+def default_output(kind: str, inputs: Sequence[str | Path]) -> Path:
+    """``<first input stem>_<kind><suffix>`` next to the first input."""
+    first = Path(inputs[0])
+    return first.with_name(f"{first.stem}_{kind}{KINDS[kind][2]}")
+
+
+def make(kind: str, inputs: Sequence[str | Path], output: str | Path | None = None,
+         labels: Sequence[str] | None = None, **options: Any) -> list[Path]:
+    """Make the figure ``kind`` from ``inputs``; returns the files written.
+
+    Options are those of the kind's ``plot`` function (see each module);
+    unknown options are ignored. Bad inputs raise :class:`InputError`.
+    """
+    if kind not in KINDS:
+        raise InputError(f"unknown plot kind '{kind}': choose one of {', '.join(KINDS)}")
+    if not inputs:
+        raise InputError(f"plot {kind}: no input files given")
+    module_name, needs, _ = KINDS[kind]
+    module = import_module(f".{module_name}", __package__)
+    inputs = [Path(p) for p in inputs]
+    out = Path(output) if output else default_output(kind, inputs)
+    options = {k: v for k, v in options.items() if v is not None}
+    kinds = [io.kind_of(p) for p in inputs]  # raises for missing/unreadable files
+
+    if needs in ("case", "dataset") and len(inputs) != 1:
+        raise InputError(f"plot {kind}: takes one {'case file' if needs == 'case' else 'sweep dataset'}, "
+                         f"got {len(inputs)} inputs")
+    if needs == "dataset" or (needs == "any" and kinds[0] == "dataset"):
+        if len(inputs) != 1 or kinds[0] != "dataset":
+            raise InputError(f"plot {kind}: needs one sweep dataset (.nc), got {inputs[0]} "
+                             f"({kinds[0]})" if len(inputs) == 1 else
+                             f"plot {kind}: give either one sweep dataset or case files")
+        ds = io.load_dataset(inputs[0])
+        fn = getattr(module, "plot_convergence" if kind == "convergence" else
+                     "plot_map" if kind == "map" else "plot_dataset")
+        written = fn(ds, out, source=inputs[0], **options)
+    else:
+        cases = io.load_cases(inputs, labels)
+        if needs == "case":
+            written = module.plot(cases[0], out, **options)
+        else:
+            written = module.plot(cases, out, **options)
+    return list(written) if isinstance(written, (list, tuple)) else [written]

@@ -1,0 +1,223 @@
+"""Tip kinematics, paper Figs. 10-13: position, velocity and acceleration of the tip P.
+
+Four panels, several cases overlaid (Fig. 13 when more than one input):
+
+(a) y/L against t / t_ff with the free fall y_ff/L = -(t/t_ff)^2 (eq. 23),
+    t_ff = sqrt(2 L / g);
+(b) y/L against t [s];
+(c) vertical velocity dy/dt [m/s] against t, with free fall -g t;
+(d) vertical acceleration over g against t, with free fall -1.
+
+Velocity and acceleration are computed, as in the paper, from the tip
+heights at the output frames by Savitzky-Golay filtering
+(``scipy.signal.savgol_filter`` with ``deriv = 1, 2`` and ``delta`` = the
+frame interval 1/fps; window length in frames and polynomial order are
+options). The solver's own values (``/tip/velocity``, and
+``/tip/acceleration`` from the model forces) are overlaid as thin lines; in
+(d) they are clipped to the range of the filtered curves, and the solver's
+peak is written in the panel, because the whip's acceleration (thousands of
+g over a fraction of a millisecond) would otherwise flatten everything else.
+
+Phase shading (MODEL.md, 'Phases'; paper section 4), from the case file's
+``/metrics``:
+
+* unfolding   0 <= t < t_vmax            (from release while the tip falls;
+                                           white, no shading)
+* whipping    t_vmax <= t <= t_fall      (peak tip speed to the tip's lowest
+                                           point, where its vertical velocity
+                                           turns positive; mid grey)
+* rebounding  t_fall < t <= t_end        (the tip moves up; light grey)
+
+A metric that is NaN (the run did not reach that phase) ends the shading
+there. Shading is drawn for a single case; with several cases each case's
+t_fall is marked by a vertical line in that case's line style instead.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from chaints.case import InputError
+
+from . import style
+from .io import CaseData
+
+DEFAULT_WINDOW = 11  # frames: 5.5 ms at the paper's 2000 fps
+DEFAULT_ORDER = 3
+ACC_LINEAR = 5.0  # panel (d) is linear in [-5 g, 5 g], logarithmic beyond
+
+
+def _decade_above(x: float) -> float:
+    """The smallest 1, 2 or 5 times a power of ten that is >= max(x, ACC_LINEAR)."""
+    x = max(float(x), ACC_LINEAR)
+    e = math.floor(math.log10(x))
+    for m in (1, 2, 5, 10):
+        if m * 10 ** e >= x:
+            return m * 10 ** e
+    return 10 ** (e + 1)
+
+
+# ---------------------------------------------------------------- phases
+
+def phases(case: CaseData) -> list[tuple[str, float, float]]:
+    """(name, start, end) of the phases present in the record, per the module docstring."""
+    t = case.time
+    t0, t1 = float(t[0]), float(t[-1])
+    t_vmax, t_fall = case.metric("t_vmax"), case.metric("t_fall")
+    out = []
+    b1 = t1 if math.isnan(t_vmax) else min(t_vmax, t1)
+    out.append(("unfolding", t0, b1))
+    if not math.isnan(t_vmax) and t_vmax < t1:
+        b2 = t1 if math.isnan(t_fall) else min(t_fall, t1)
+        out.append(("whipping", t_vmax, b2))
+        if not math.isnan(t_fall) and t_fall < t1:
+            out.append(("rebounding", t_fall, t1))
+    return out
+
+
+def shade_phases(ax, case: CaseData, scale: float = 1.0, labels: bool = True) -> None:
+    """Shade the phases of ``case`` on ``ax`` (time axis multiplied by ``scale``)."""
+    for name, a, b in phases(case):
+        if name != "unfolding":
+            ax.axvspan(a * scale, b * scale, color=style.PHASE_SHADES[name], lw=0, zorder=0)
+    if labels:
+        for name, a, b in phases(case):
+            if name == "whipping":
+                continue  # too narrow to label in place; named in the legend text below
+            ax.text((a + b) / 2 * scale, 0.98, name, transform=ax.get_xaxis_transform(),
+                    ha="center", va="top", fontsize=8, color="#444444")
+
+
+def phase_note(case: CaseData) -> str:
+    t_vmax, t_fall = case.metric("t_vmax"), case.metric("t_fall")
+    return (f"shaded: whipping {t_vmax * 1e3:.1f}–{t_fall * 1e3:.1f} ms (dark), "
+            f"rebounding > {t_fall * 1e3:.1f} ms (light)")
+
+
+# ---------------------------------------------------------------- Savitzky-Golay
+
+def frame_interval(t: np.ndarray) -> float:
+    """The constant frame interval of ``t``; InputError if frames are not evenly spaced."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    if dt.size == 0:
+        raise InputError("need at least two frames")
+    delta = float(np.median(dt))
+    if delta <= 0 or np.max(np.abs(dt - delta)) > 1e-6 * delta + 1e-12:
+        raise InputError("frames are not evenly spaced: Savitzky-Golay needs a constant frame rate")
+    return delta
+
+
+def savgol_derivatives(t: np.ndarray, y: np.ndarray, window: int = DEFAULT_WINDOW,
+                       order: int = DEFAULT_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed y, dy/dt and d2y/dt2 at the frames (``savgol_filter``, delta = frame interval).
+
+    The filter fits a polynomial of degree ``order`` over ``window`` frames
+    (odd) and differentiates it, so a trajectory that is a polynomial of degree
+    <= ``order`` is differentiated exactly (to round-off), the edges included
+    (``mode='interp'``).
+    """
+    window, order = int(window), int(order)
+    if window % 2 == 0 or window < 3:
+        raise InputError(f"--sg-window {window}: must be an odd number of frames >= 3")
+    if not 0 < order < window:
+        raise InputError(f"--sg-order {order}: must be in [1, {window - 1}] for window {window}")
+    if order < 2:
+        raise InputError(f"--sg-order {order}: must be >= 2 to give an acceleration")
+    y = np.asarray(y, dtype=float)
+    if window > y.size:
+        raise InputError(f"--sg-window {window}: longer than the record ({y.size} frames)")
+    delta = frame_interval(t)
+    ys = savgol_filter(y, window, order, deriv=0, mode="interp")
+    v = savgol_filter(y, window, order, deriv=1, delta=delta, mode="interp")
+    a = savgol_filter(y, window, order, deriv=2, delta=delta, mode="interp")
+    return ys, v, a
+
+
+# ---------------------------------------------------------------- figure
+
+def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFAULT_WINDOW,
+         sg_order: int = DEFAULT_ORDER, solver: bool = True, **_) -> Path:
+    """Figs. 10-13: the four kinematic panels for one or several cases."""
+    import matplotlib.pyplot as plt
+
+    with style.figure_style():
+        fig, axes = plt.subplots(2, 2, figsize=(7.5, 6.0), constrained_layout=True)
+        (ax_a, ax_b), (ax_c, ax_d) = axes
+        single = len(cases) == 1
+        t_max = max(float(c.time[-1]) for c in cases)
+        tau_max = max(float(c.time[-1]) / c.t_ff for c in cases)
+
+        # free-fall references (per the first case's L and g)
+        c0 = cases[0]
+        tau = np.linspace(0, tau_max, 200)
+        tt = np.linspace(0, t_max, 200)
+        ff = dict(color="#777777", linestyle=(0, (2, 2)), linewidth=1.2, label="free fall")
+        ax_a.plot(tau, -tau ** 2, **ff)
+        ax_b.plot(tt, -0.5 * c0.g * tt ** 2 / c0.length, **ff)
+        ax_c.plot(tt, -c0.g * tt, **ff)
+        ax_d.axhline(-1.0, **ff)
+
+        acc_range = [np.inf, -np.inf]
+        solver_peaks = []
+        for k, c in enumerate(cases):
+            s = style.series(k)
+            t = c.time
+            y = c["tip/position"][:, 1]
+            ys, v, a = savgol_derivatives(t, y, sg_window, sg_order)
+            L, g = c.length, c.g
+            ax_a.plot(t / c.t_ff, y / L, label=c.label, **s)
+            ax_b.plot(t, y / L, label=c.label, **s)
+            ax_c.plot(t, v, label=f"{c.label}, S–G" if solver else c.label, **s)
+            ax_d.plot(t, a / g, label=f"{c.label}, S–G" if solver else c.label, **s)
+            acc_range = [min(acc_range[0], float(np.min(a / g))), max(acc_range[1], float(np.max(a / g)))]
+            if solver:
+                thin = dict(color=s["color"], linestyle="-", linewidth=0.6, alpha=0.6)
+                ax_c.plot(t, c["tip/velocity"][:, 1], label=f"{c.label}, solver" if not single else "solver", **thin)
+                a_solver = c["tip/acceleration"][:, 1] / g
+                ax_d.plot(t, a_solver, label=f"{c.label}, solver" if not single else "solver", **thin)
+                i = int(np.argmax(np.abs(a_solver)))
+                solver_peaks.append((c.label, a_solver[i], t[i]))
+            if not single and not math.isnan(c.metric("t_fall")):
+                for ax, scale in ((ax_a, 1 / c.t_ff), (ax_b, 1), (ax_c, 1), (ax_d, 1)):
+                    ax.axvline(c.metric("t_fall") * scale, color=s["color"], linestyle=s["linestyle"],
+                               linewidth=0.8, alpha=0.7)
+        if single:
+            shade_phases(ax_a, c0, scale=1 / c0.t_ff)
+            for ax in (ax_b, ax_c, ax_d):
+                shade_phases(ax, c0)
+
+        # symmetric-log scale: linear within +-ACC_LINEAR g (the unfolding, where the tip
+        # accelerates faster than g), logarithmic beyond (the whip's thousands of g)
+        lo, hi = acc_range
+        for lab, peak, tp in solver_peaks:
+            lo, hi = min(lo, peak), max(hi, peak)
+        ax_d.set_yscale("symlog", linthresh=ACC_LINEAR, linscale=1.5)
+        ylo, yhi = -_decade_above(-lo), _decade_above(hi)
+        ax_d.set_ylim(ylo, yhi)
+        from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+        ticks = [v for v in (-1e4, -1e3, -1e2, -5, -1, 0, 5, 1e2, 1e3, 1e4) if ylo <= v <= yhi]
+        ax_d.yaxis.set_major_locator(FixedLocator(ticks))
+        ax_d.yaxis.set_minor_locator(NullLocator())
+        ax_d.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}".replace("-", "\u2212")))
+        ax_a.set(xlabel="normalised time $t/\\sqrt{2L/g}$ [–]", ylabel="tip height $y/L$ [–]",
+                 title="(a) tip height vs. free fall", xlim=(0, tau_max))
+        ax_b.set(xlabel="time $t$ [s]", ylabel="tip height $y/L$ [–]", title="(b) tip height",
+                 xlim=(0, t_max))
+        ax_c.set(xlabel="time $t$ [s]", ylabel="vertical velocity $\\dot y$ [m s$^{-1}$]",
+                 title="(c) vertical velocity", xlim=(0, t_max))
+        ax_d.set(xlabel="time $t$ [s]", ylabel="vertical acceleration $\\ddot y/g$ [–]",
+                 title="(d) vertical acceleration (linear within ±5, log beyond)", xlim=(0, t_max))
+        ax_a.legend(loc="lower left")
+        ax_c.legend(loc="lower left")
+        note = (f"velocity, acceleration: Savitzky–Golay on the frames, window {sg_window} frames, "
+                f"order {sg_order}; thin lines: the solver's own values")
+        if single:
+            note += "\n" + phase_note(c0)
+        fig.suptitle(note, fontsize=8, y=-0.01, va="top")
+        return style.save(fig, output)

@@ -1,0 +1,73 @@
+"""Force on the support O over time: |F_O| / (M g) and its components.
+
+``/support/force`` is the force of the chain on O (MODEL.md, 'Force on the
+support'); its vertical part is negative (the chain pulls O down). Left: the
+whole record; right: a zoom of ``zoom_ms`` either side of the peak of
+|F_O|, which is marked (value and time) with the metrics ``tension_max`` and
+``t_tension_max``. For one case the components F_Ox/(Mg), F_Oy/(Mg) are
+drawn as well and the phases are shaded (see :mod:`postprocess.kinematics`);
+for several cases only |F_O|/(Mg) is overlaid. At rest |F_O| is about half
+the weight (O carries one strand of the U).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from . import style
+from .io import CaseData
+from .kinematics import shade_phases
+
+DEFAULT_ZOOM_MS = 10.0
+
+
+def plot(cases: Sequence[CaseData], output: str | Path, *, zoom_ms: float = DEFAULT_ZOOM_MS,
+         **_) -> Path:
+    import matplotlib.pyplot as plt
+
+    single = len(cases) == 1
+    with style.figure_style():
+        fig, (ax, az) = plt.subplots(1, 2, figsize=(8.0, 3.8), constrained_layout=True,
+                                     gridspec_kw={"width_ratios": [1.6, 1]})
+        peaks = []
+        for k, c in enumerate(cases):
+            s = style.series(k)
+            t = c.time
+            F = c["support/force"] / (c.mass * c.g)
+            mag = np.hypot(F[:, 0], F[:, 1])
+            lab = "$|F_O|/(Mg)$" if single else c.label
+            for a in (ax, az):
+                a.plot(t * 1e3, mag, label=lab, **s)
+                if single:
+                    a.plot(t * 1e3, F[:, 0], color=style.COLORS[1], linestyle="--", linewidth=1.2,
+                           label="$F_{Ox}/(Mg)$")
+                    a.plot(t * 1e3, F[:, 1], color=style.COLORS[2], linestyle="-.", linewidth=1.2,
+                           label="$F_{Oy}/(Mg)$")
+            t_pk = c.metric("t_tension_max")
+            pk = c.metric("tension_max") / (c.mass * c.g)
+            if math.isnan(t_pk):
+                i = int(np.argmax(mag))
+                t_pk, pk = float(t[i]), float(mag[i])
+            peaks.append(t_pk)
+            for a in (ax, az):
+                a.plot(t_pk * 1e3, pk, marker=style.MARKERS[k % 7], color=s["color"],
+                       markerfacecolor="white", markersize=6, linestyle="none", zorder=5)
+            az.text(0.97, 0.62 - 0.13 * k, f"peak {pk:.1f} Mg\nat {t_pk * 1e3:.1f} ms",
+                    transform=az.transAxes, fontsize=8, ha="right", va="top", color=s["color"],
+                    bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1))
+        if single:
+            shade_phases(ax, cases[0], scale=1e3)
+            shade_phases(az, cases[0], scale=1e3, labels=False)
+        t0 = min(peaks)
+        t1 = max(peaks)
+        az.set_xlim((t0 * 1e3 - zoom_ms), (t1 * 1e3 + zoom_ms))
+        ax.set_xlim(0, max(float(c.time[-1]) for c in cases) * 1e3)
+        ax.set(xlabel="time $t$ [ms]", ylabel="support force / $Mg$ [–]",
+               title="force of the chain on the support O")
+        az.set(xlabel="time $t$ [ms]", title=f"zoom: ±{zoom_ms:g} ms around the peak")
+        ax.legend(loc="upper left")
+        return style.save(fig, output)

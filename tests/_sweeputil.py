@@ -1,0 +1,47 @@
+"""Helpers shared by the sweep tests: run the CLI (optionally under mpiexec) on tiny studies."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+BIN = Path(sys.executable).parent
+CHAINTS = str(BIN / "chaints")
+MPIEXEC = str(BIN / "mpiexec")
+
+# cheap cases: NE 20-24, viscous, stop 0.02 s after the fall (about 0.5 s each)
+TINY_BASE = {"n_elements": 20, "t_end": 0.6, "stop_after_fall": 0.02, "fps": 500}
+TINY_SWEEP = {"opening": [0.045, 0.087], "n_elements": [20, 24]}
+
+
+def write_study(folder: Path, name: str, data: dict | str) -> Path:
+    path = folder / f"{name}.yaml"
+    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e.pop("PYTEST_CURRENT_TEST", None)
+    e["OMP_NUM_THREADS"] = "1"
+    return e
+
+
+def chaints(*args, ranks: int | None = None, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+    cmd = [CHAINTS, *map(str, args)]
+    if ranks is not None:
+        cmd = [MPIEXEC, "-n", str(ranks), *cmd]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env(), **kw)
+
+
+def assert_same_metrics(a, b, names) -> None:
+    """Bitwise equal (NaN equal to NaN)."""
+    for k in names:
+        x, y = np.asarray(a[k].values), np.asarray(b[k].values)
+        assert x.shape == y.shape, k
+        assert np.array_equal(x, y, equal_nan=True), (k, x, y)

@@ -1,0 +1,155 @@
+"""The TS problem on the physics MODEL.md requires: continuum limit, energy, integrators, events."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from chaints.case import Case
+from chaints.run import run_case
+from chaints import casefile
+
+L, G = 1.512, 9.81
+# MODEL.md's energy-conserving limit: no dissipation, no gap, tiny c_c, narrow opening, NE = 100.
+# rtol 1e-4 lets BDF damp the (unresolved) axial vibrations: 2 s instead of 90 s, same kinematics.
+CONSERVATIVE = dict(k_d=0.0, c_d=0.0, gap=0.0, c_c=1e-6, opening=0.02, t_end=0.6,
+                    stop_after_fall=0.0, rtol=1e-4, atol=1e-6)
+
+
+def continuum_time(x: float) -> float:
+    """Calkin & March: v^2 = g x (2L - x) / (L - x); time to fall x (x = s^2 removes 1/sqrt)."""
+    return quad(lambda s: 2 * s / math.sqrt(G * s * s * (2 * L - s * s) / (L - s * s)), 0, math.sqrt(x))[0]
+
+
+def time_to_fall(path, frac):
+    a = casefile.read_arrays(path, ["time", "tip/position"])
+    t, y = a["time"], a["tip/position"][:, 1]
+    k = int(np.argmax(-y >= frac * L))
+    return float(np.interp(frac * L, -y[k - 1:k + 1], t[k - 1:k + 1]))
+
+
+@pytest.fixture(scope="module")
+def conservative(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cons") / "cons.h5"
+    res = run_case(Case(**CONSERVATIVE), path)
+    assert res.status == "ok", res.reason
+    return res, path
+
+
+@pytest.mark.parametrize("frac", [0.5, 0.8])
+def test_energy_conserving_limit_matches_calkin_march(conservative, frac):
+    _, path = conservative
+    t_sim = time_to_fall(path, frac)
+    assert t_sim == pytest.approx(continuum_time(frac * L), rel=0.03)
+
+
+def test_continuum_fall_time_constant():
+    """The tip takes 0.84721 t_ff to fall L in the continuum limit (MODEL.md)."""
+    assert continuum_time(L) / math.sqrt(2 * L / G) == pytest.approx(0.84721, abs=1e-5)
+
+
+def test_without_dissipation_energy_is_conserved(conservative):
+    res, path = conservative
+    e = casefile.read_arrays(path, ["energy/kinetic", "energy/gravity", "energy/axial",
+                                    "energy/bending", "energy/dissipated"])
+    assert np.all(e["energy/dissipated"] == 0.0)
+    # what the BDF damps numerically at rtol 1e-4 (measured 2.2e-3 of the released energy)
+    assert res.metrics["energy_error"] < 5e-3
+    assert res.metrics["fall_ratio"] < 0.87   # faster than free fall, near 0.847
+
+
+@pytest.fixture(scope="module")
+def t2_small(tmp_path_factory):
+    """T2 with 40 elements: the paper's dissipative model, a few seconds."""
+    path = tmp_path_factory.mktemp("t2") / "t2.h5"
+    res = run_case(Case(n_elements=40, t_end=0.6), path)
+    assert res.status == "ok", res.reason
+    return res, path
+
+
+def test_with_dissipation_loss_equals_dissipated_work(t2_small):
+    res, path = t2_small
+    m = res.metrics
+    assert 0.2 < m["dissipated_fraction"] < 0.9
+    assert m["energy_error"] < 1e-3      # measured 2e-4 on T2 with NE = 100
+    e = casefile.read_arrays(path, ["energy/dissipated"])["energy/dissipated"]
+    assert np.all(np.diff(e) >= -1e-12)
+
+
+def test_dissipation_slows_the_fall_toward_free_fall(t2_small, conservative):
+    """Paper: T2 falls in about 0.5 s, t_fall / t_ff about 0.9; the lossless chain is faster."""
+    m = t2_small[0].metrics
+    assert 0.85 < m["fall_ratio"] < 0.95
+    assert m["fall_ratio"] > conservative[0].metrics["fall_ratio"]
+    assert m["lead_over_free_fall"] > 0.05       # the tip gets ahead of a dropped ball
+    assert m["tension_ratio"] > 5                # the whip pulls hard on O
+    assert m["t_vmax"] < m["t_fall"] and m["whip_duration"] > 0
+    assert m["rebound_height"] > 0.05
+
+
+def test_case_file_layout(t2_small):
+    res, path = t2_small
+    s = casefile.read_summary(path)
+    a = casefile.read_arrays(path)
+    F = a["time"].size
+    assert a["nodes/position"].shape == (F, 41, 2)
+    for name in ("tip/position", "tip/velocity", "tip/acceleration", "support/force"):
+        assert a[name].shape == (F, 2)
+    np.testing.assert_allclose(np.diff(a["time"]), 1 / 2000, rtol=1e-9)
+    np.testing.assert_array_equal(a["tip/position"], a["nodes/position"][:, -1])
+    assert s["params"]["n_elements"] == 40 and s["params"]["k_contact"] == 9.21e5
+    assert s["solver"]["steps"] > 100 and s["solver"]["converged_reason"] == "CONVERGED_TIME"
+    assert s["metrics"]["t_fall"] == res.metrics["t_fall"]
+    # acceleration from the model forces integrates to the velocity (10 ms to 300 ms; it carries
+    # bead-scale vibrations of a few m/s^2, so compare integrals, not pointwise differences)
+    t = a["time"]
+    sel = (t >= 0.01) & (t <= 0.3)
+    dv = a["tip/velocity"][sel, 1][-1] - a["tip/velocity"][sel, 1][0]
+    integral = np.trapezoid(a["tip/acceleration"][sel, 1], t[sel])
+    assert integral == pytest.approx(dv, rel=0.05)   # measured 2.7 %: vibrations aliased at 2 kHz
+
+
+def test_stop_after_fall_ends_the_run(t2_small):
+    res = run_case(Case(n_elements=40, t_end=0.6, stop_after_fall=0.01))
+    assert res.status == "ok", res.reason
+    assert res.metrics["t_fall"] == pytest.approx(t2_small[0].metrics["t_fall"], rel=1e-6)
+    assert res.solver["t_reached"] == pytest.approx(res.metrics["t_fall"] + 0.01, abs=1e-9)
+
+
+def test_max_steps_is_a_recorded_failure(tmp_path):
+    res = run_case(Case(n_elements=20, max_steps=50), tmp_path / "f.h5")
+    assert res.status == "failed" and "max_steps 50 reached" in res.reason
+    assert casefile.read_summary(tmp_path / "f.h5")["status"] == "failed"
+
+
+def test_diverged_step_reports_petsc_reason():
+    from petsc4py import PETSc
+    opts = PETSc.Options()
+    opts["ts_max_step_rejections"] = 0   # the first rejected step ends the run
+    opts["ts_time_step"] = 1e-2           # far too long a first step after the release
+    try:
+        res = run_case(Case(n_elements=20, t_end=0.3))
+    finally:
+        opts.delValue("ts_max_step_rejections")
+        opts.delValue("ts_time_step")
+    assert res.status == "failed"
+    assert res.reason.startswith("TS DIVERGED_STEP_REJECTED at t = 0 s"), res.reason
+
+
+def test_bdf_and_arkimex_agree_on_t_fall():
+    base = dict(n_elements=40, t_end=0.6, stop_after_fall=0.0, rtol=1e-6)
+    bdf = run_case(Case(ts_type="bdf", **base))
+    ark = run_case(Case(ts_type="arkimex", **base))
+    assert bdf.status == ark.status == "ok"
+    assert bdf.solver["ts_type"] == "bdf" and ark.solver["ts_type"] == "arkimex"
+    assert ark.metrics["t_fall"] == pytest.approx(bdf.metrics["t_fall"], rel=1e-4)
+
+
+def test_case_petsc_mapping_reaches_the_ts():
+    res = run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0,
+                        petsc={"ts_bdf_order": 3, "ts_adapt_type": "basic"}))
+    assert res.status == "ok", res.reason
+    from petsc4py import PETSc
+    assert not PETSc.Options().hasName("ts_bdf_order")   # removed after the run
+    assert res.solver["steps"] != run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0)).solver["steps"]

@@ -1,0 +1,171 @@
+"""The study schema: expansion, ranges, hashes, slices, and bad study files (exit 2, one line)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from chaints.case import InputError, make_case
+from chaints.study import (case_hash, case_json, estimated_cost, from_definition, load_study,
+                           make_study, parse_slice)
+
+from _sweeputil import chaints, write_study
+
+
+def test_product_expansion_order_and_coords(tmp_path):
+    s = make_study({"base": {"n_elements": 20}, "sweep": {"n": [0, 0.5, 1], "opening": [0.045, 0.087]}},
+                   base_dir=tmp_path, name="s")
+    assert s.dims == ("n", "opening") and s.shape == (3, 2)
+    assert len(s.cases) == 6
+    # resolved values: n is a float key, so 0 -> 0.0
+    assert s.sweep == {"n": [0.0, 0.5, 1.0], "opening": [0.045, 0.087]}
+    assert all(isinstance(v, float) for v in s.sweep["n"])
+    assert [c.sweep_index for c in s.cases] == [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1)]
+    c = s.cases[3]
+    assert c.coords == {"n": 0.5, "opening": 0.087}
+    assert c.case.n == 0.5 and c.case.opening == 0.087 and c.case.n_elements == 20
+    assert s.output == tmp_path / "s"
+
+
+def test_zip_and_ranges(tmp_path):
+    s = make_study({"sweep": {"opening": {"start": 0.02, "stop": 0.2, "num": 3},
+                              "k_d": {"start": 1e4, "stop": 1e6, "num": 3, "log": True}},
+                    "combine": "zip"}, base_dir=tmp_path)
+    assert s.dims == ("case",) and s.shape == (3,)
+    assert s.sweep["opening"] == pytest.approx([0.02, 0.11, 0.2])
+    assert s.sweep["k_d"] == pytest.approx([1e4, 1e5, 1e6])
+    assert [c.sweep_index for c in s.cases] == [(0,), (1,), (2,)]
+    ints = make_study({"sweep": {"n_elements": {"start": 25, "stop": 400, "num": 5, "log": True}}})
+    assert ints.sweep["n_elements"] == [25, 50, 100, 200, 400]
+    assert all(isinstance(v, int) for v in ints.sweep["n_elements"])
+
+
+def test_base_from_case_file_and_output(tmp_path):
+    (tmp_path / "base.yaml").write_text("n_elements: 30\nopening: 0.087\n")
+    p = write_study(tmp_path, "st", {"base": "base.yaml", "sweep": {"n": [1]}, "output": "out"})
+    s = load_study(p)
+    assert s.cases[0].case.n_elements == 30 and s.cases[0].case.opening == 0.087
+    assert s.output == tmp_path / "out"
+    assert s.text == p.read_text()
+    # rebuilt from what the case files store
+    again = from_definition(json.loads(s.definition_json()), output=s.output)
+    assert [c.hash for c in again.cases] == [c.hash for c in s.cases]
+
+
+def test_case_hash_is_sha256_of_resolved_case():
+    import hashlib
+
+    a = make_case({"n": 1})
+    b = make_case({"n": 1.0, "k_contact": 9.21e5})   # k_contact resolved to k_c: same case
+    assert case_hash(a) == case_hash(b)
+    assert case_hash(a) == hashlib.sha256(case_json(a).encode()).hexdigest()[:12]
+    assert json.loads(case_json(a)) == a.resolved()
+    assert case_hash(make_case({"n": 0.5})) != case_hash(a)
+
+
+def test_cost_model_orders_expensive_first():
+    cheap = make_case({"n_elements": 25, "n": 1})
+    assert estimated_cost(make_case({"n_elements": 400})) > estimated_cost(cheap)
+    assert estimated_cost(make_case({"n_elements": 25, "n": 0})) > estimated_cost(cheap)
+    assert estimated_cost(make_case({"n_elements": 25, "t_end": 1.4})) > estimated_cost(
+        make_case({"n_elements": 25, "t_end": 0.7}))
+
+
+def test_slices_partition_the_study():
+    s = make_study({"sweep": {"n": [0, 0.25, 0.5, 0.75, 1], "n_elements": [25, 50, 100]}})
+    for m in (1, 2, 3, 7):
+        parts = [s.slice(k, m) for k in range(1, m + 1)]
+        idx = sorted(c.index for p in parts for c in p)
+        assert idx == list(range(len(s.cases)))
+    costs = [sum(c.cost for c in s.slice(k, 2)) for k in (1, 2)]
+    assert max(costs) / min(costs) < 1.5     # balanced by estimated cost
+    assert parse_slice("2/4") == (2, 4)
+    for bad in ("0/3", "4/3", "x", "1-3"):
+        with pytest.raises(InputError):
+            parse_slice(bad)
+
+
+BAD = {
+    "not_a_mapping": ("- n: 1\n", "expected a mapping"),
+    "unknown_top_key": ("sweep: {n: [1]}\nsweeps: {n: [1]}\n", "unknown key 'sweeps'"),
+    "no_sweep": ("base: {n: 1}\n", "sweep"),
+    "empty_sweep": ("sweep: {}\n", "sweep"),
+    "unknown_case_key": ("sweep: {nn: [1]}\n", "unknown case key 'nn'"),
+    "empty_list": ("sweep: {n: []}\n", "sweep.n: value []"),
+    "range_without_num": ("sweep: {n: {start: 0, stop: 1}}\n", "missing 'num'"),
+    "range_num_zero": ("sweep: {n: {start: 0, stop: 1, num: 0}}\n", "num: value 0"),
+    "range_num_float": ("sweep: {n: {start: 0, stop: 1, num: 2.5}}\n", "num: value 2.5"),
+    "range_bad_key": ("sweep: {n: {start: 0, stop: 1, num: 3, step: 1}}\n", "unknown range key 'step'"),
+    "log_non_positive": ("sweep: {k_d: {start: 0, stop: 1e6, num: 3, log: true}}\n", "log: true needs"),
+    "value_out_of_range": ("sweep: {n: [0.5, 1.5]}\n", "key 'n': value 1.5 is not allowed: must be <= 1"),
+    "wrong_type": ("sweep: {n_elements: [20, 2.5]}\n", "key 'n_elements': value 2.5"),
+    "nested_value": ("sweep: {n: [[0, 1]]}\n", "sweep values must be numbers or strings"),
+    "null_value": ("sweep: {max_wall: [null, 10]}\n", "value None is not allowed"),
+    "bad_combine": ("sweep: {n: [1]}\ncombine: cartesian\n", "combine: value 'cartesian'"),
+    "zip_unequal": ("sweep: {n: [0, 1], opening: [0.045]}\ncombine: zip\n", "equal length"),
+    "duplicate_case": ("sweep: {n: [1, 1.0]}\n", "repeats case"),
+    "bad_base_value": ("base: {opening: 2.0}\nsweep: {n: [1]}\n", "opening: value 2.0"),
+    "base_file_missing": ("base: nowhere.yaml\nsweep: {n: [1]}\n", "no such file"),
+    "base_unknown_key": ("base: {lenght: 1}\nsweep: {n: [1]}\n", "unknown key"),
+    "sweep_petsc": ("sweep: {petsc: [{a: 1}]}\n", "cannot be swept"),
+    "range_on_text_key": ("sweep: {axial_law: {start: 0, stop: 1, num: 2}}\n", "text key"),
+    "yaml_syntax": ("sweep: {n: [1, 2}\n", "YAML syntax error"),
+    "geometry_per_case": ("base: {n_elements: 10}\nsweep: {gap: [0.001, 0.2]}\n", "gap: value 0.2"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_study_in_process(tmp_path, name):
+    text, expect = BAD[name]
+    p = write_study(tmp_path, name, text)
+    with pytest.raises(InputError) as err:
+        load_study(p)
+    msg = str(err.value)
+    assert expect in msg and "\n" not in msg and str(p) in msg
+
+
+@pytest.mark.parametrize("name", ["not_a_mapping", "unknown_case_key", "range_without_num",
+                                  "value_out_of_range", "bad_combine", "zip_unequal",
+                                  "duplicate_case", "base_file_missing", "yaml_syntax",
+                                  "log_non_positive", "null_value"])
+def test_bad_study_cli_exit_2(tmp_path, name):
+    text, expect = BAD[name]
+    p = write_study(tmp_path, name, text)
+    r = chaints("sweep", p)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("chaints: error:") and expect in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / name).exists()          # nothing ran
+
+
+@pytest.mark.mpi
+def test_bad_study_under_mpi_one_message(tmp_path):
+    p = write_study(tmp_path, "bad", BAD["value_out_of_range"][0])
+    r = chaints("sweep", p, ranks=2)
+    assert r.returncode == 2
+    assert r.stderr.count("chaints: error:") == 1 and "Traceback" not in r.stderr
+
+
+def test_bad_slice_exit_2(tmp_path):
+    p = write_study(tmp_path, "ok", "sweep: {n: [1]}\n")
+    r = chaints("sweep", p, "--slice", "3/2")
+    assert r.returncode == 2 and "--slice" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_shipped_studies_validate():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "studies"
+    n = load_study(root / "n_sweep.yaml")
+    assert n.dims == ("n", "opening") and n.shape == (5, 3)
+    assert n.sweep["opening"] == [0.045, 0.087, 0.128]
+    op = load_study(root / "opening_sweep.yaml")
+    ratios = np.array(op.sweep["opening"]) / 1.512
+    assert ratios[0] == pytest.approx(0.01) and ratios[-1] == pytest.approx(0.9)
+    assert load_study(root / "beadcount_sweep.yaml").sweep["n_elements"] == [25, 50, 100, 200, 400]
+    assert len(load_study(root / "smoke.yaml").cases) == 4
+    for p in root.glob("*sweep*.yaml"):
+        assert p.read_text().startswith("#")      # each says what question it answers
