@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import sys
 from typing import Sequence
 
 _PETSC_OPT = re.compile(r"^-[A-Za-z][A-Za-z0-9_]+$")
@@ -33,4 +32,4 @@ def init(petsc_args: Sequence[str] = ()) -> None:
     """Initialise petsc4py with ``petsc_args`` in its options database (once per process)."""
     import petsc4py
 
-    petsc4py.init([sys.argv[0], *petsc_args])
+    petsc4py.init(["chaints", *petsc_args])

@@ -332,7 +332,7 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
             if snes_reason < 0:
                 reason += f" (last SNES {SNES_REASONS.get(snes_reason, snes_reason)})"
         elif ts_reason == PETSc.TS.ConvergedReason.CONVERGED_ITS and t_reached < ts.getMaxTime():
-            status, reason = "failed", f"max_steps {case.max_steps} reached at t = {t_reached:.6g} s"
+            status, reason = "failed", f"max_steps {ts.getMaxSteps()} reached at t = {t_reached:.6g} s"
 
     snes = ts.getSNES()
     solver = {

@@ -123,7 +123,8 @@ class Study:
     def definition(self) -> dict[str, Any]:
         """What :func:`from_definition` needs to rebuild the expansion (stored in case files)."""
         return {"name": self.name, "title": self.title, "base": self.base,
-                "sweep": self.sweep, "combine": self.combine}
+                "sweep": [[k, v] for k, v in self.sweep.items()],   # a list: keeps the order
+                "combine": self.combine}
 
     def definition_json(self) -> str:
         return json.dumps(self.definition(), sort_keys=True, separators=(",", ":"))
@@ -343,5 +344,7 @@ def from_definition(defn: Mapping[str, Any], *, output: str | Path, text: str = 
     """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files)."""
     study = Study(name=defn["name"], title=defn.get("title", defn["name"]), base=dict(defn["base"]),
                   sweep={}, combine=defn["combine"], output=Path(output), text=text, source=source)
-    _expand(study, {k: list(v) for k, v in defn["sweep"].items()})
+    sweep = defn["sweep"]
+    pairs = sweep.items() if isinstance(sweep, Mapping) else sweep
+    _expand(study, {k: list(v) for k, v in pairs})
     return study

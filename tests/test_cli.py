@@ -1,0 +1,80 @@
+"""`chaints run`: bad input is one line and exit 2; PETSc options pass through; --json."""
+
+import json
+import subprocess
+
+import pytest
+
+SMALL = "n_elements: 20\nt_end: 0.6\nstop_after_fall: 0.005\nfps: 500\n"
+
+BAD = [
+    ("unknown key", "lenght: 1.5\n", "key 'lenght': unknown key"),
+    ("wrong type", "n_elements: 10.5\n", "key 'n_elements': value 10.5 is not allowed: input should be a valid integer"),
+    ("string for a number", "mass: heavy\n", "key 'mass': value 'heavy' is not allowed"),
+    ("zero length", "length: 0\n", "key 'length': value 0 is not allowed: must be > 0"),
+    ("negative mass", "mass: -0.031\n", "key 'mass': value -0.031 is not allowed: must be > 0"),
+    ("n above 1", "n: 1.5\n", "key 'n': value 1.5 is not allowed: must be <= 1"),
+    ("n below 0", "n: -0.1\n", "key 'n': value -0.1 is not allowed: must be >= 0"),
+    ("opening not below L", "opening: 1.6\n", "opening: value 1.6 is not allowed: must be in (0, length)"),
+    ("opening zero", "opening: 0.0\n", "key 'opening': value 0.0 is not allowed: must be > 0"),
+    ("gap too large", "gap: 0.02\n", "gap: value 0.02 is not allowed: must be in [0, l0)"),
+    ("negative gap", "gap: -1e-3\n", "key 'gap': value -0.001 is not allowed: must be >= 0"),
+    ("unknown law", "axial_law: cubic\n", "key 'axial_law': value 'cubic' is not allowed: must be one of 'linear' or 'stiffening'"),
+    ("yaml syntax", "n: [0.5\n", "YAML syntax error at line"),
+    ("not a mapping", "- 1\n- 2\n", "expected a mapping"),
+]
+
+
+def run(exe, *args, **kw):
+    return subprocess.run([exe, *map(str, args)], capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.parametrize("name,text,message", BAD, ids=[b[0] for b in BAD])
+def test_bad_case_file(tmp_path, chaints_exe, name, text, message):
+    case = tmp_path / "bad.yaml"
+    case.write_text(text)
+    r = run(chaints_exe, "run", case)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert message in lines[0] and str(case) in lines[0]
+
+
+def test_missing_file(tmp_path, chaints_exe):
+    r = run(chaints_exe, "run", tmp_path / "nope.yaml")
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"chaints: error: {tmp_path / 'nope.yaml'}: no such file"
+
+
+def test_floats_without_a_dot_are_floats(tmp_path):
+    from chaints.case import load_case
+    case = tmp_path / "c.yaml"
+    case.write_text("eps: 1e-3\nk_c: 5e5\n")
+    c = load_case(case)
+    assert c.eps == 1e-3 and c.k_c == 5e5
+
+
+def test_json_metrics_and_petsc_options(tmp_path, chaints_exe):
+    case = tmp_path / "small.yaml"
+    case.write_text(SMALL)
+    r = run(chaints_exe, "run", case, "--json", "-o", tmp_path / "s.h5")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["status"] == "ok" and 0.8 < out["fall_ratio"] < 0.95
+    assert out["solver"]["ts_type"] == "bdf"
+    assert (tmp_path / "s.h5").exists()
+    # a PETSc option from the command line reaches the TS: here it stops it early
+    r = run(chaints_exe, "run", case, "-ts_max_steps", 20, "--json", "-o", tmp_path / "f.h5")
+    assert r.returncode == 1
+    out = json.loads(r.stdout)
+    assert out["status"] == "failed" and out["reason"].startswith("max_steps 20 reached")
+    assert "case failed" in r.stderr
+
+
+def test_summary_output(tmp_path, chaints_exe):
+    case = tmp_path / "small.yaml"
+    case.write_text(SMALL)
+    r = run(chaints_exe, "run", case)
+    assert r.returncode == 0, r.stderr
+    assert "t_fall" in r.stdout and "solver: bdf" in r.stdout
+    assert (tmp_path / "small.h5").exists()

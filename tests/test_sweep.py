@@ -1,0 +1,182 @@
+"""The sweep end to end: mpiexec -n 2, -n 1 == -n 2, chaints run equality, resume, kill,
+failures, slices + merge. Every case is tiny (NE 20-24, about 0.5 s)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+import yaml
+
+from chaints.case import UNITS
+from chaints.metrics import METRICS
+
+from _sweeputil import (CHAINTS, TINY_BASE, TINY_SWEEP, assert_same_metrics, chaints, env,
+                        write_study)
+
+pytestmark = pytest.mark.mpi
+SERIES = ("tip_y", "support_tension")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny study run once with mpiexec -n 2 (the reference of the other tests)."""
+    folder = tmp_path_factory.mktemp("tiny")
+    study = write_study(folder, "tiny", {"title": "tiny test study", "base": TINY_BASE,
+                                         "sweep": TINY_SWEEP})
+    r = chaints("sweep", study, ranks=2)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return {"study": study, "folder": folder, "out": folder / "tiny", "run": r,
+            "ds": xr.open_dataset(folder / "tiny" / "tiny.nc").load()}
+
+
+def test_mpi_sweep_dataset(tiny):
+    ds, r = tiny["ds"], tiny["run"]
+    assert dict(ds.sizes) == {"opening": 2, "n_elements": 2, "time": ds.sizes["time"]}
+    assert list(ds.opening.values) == TINY_SWEEP["opening"]
+    assert list(ds.n_elements.values) == TINY_SWEEP["n_elements"]
+    assert ds.n_elements.attrs["units"] == UNITS["n_elements"][0]
+    assert ds.opening.attrs["long_name"] == UNITS["opening"][1]
+    assert (ds.status.values == "ok").all() and (ds.reason.values == "").all()
+    for k, (units, long_name) in METRICS.items():
+        assert ds[k].attrs == {"units": units, "long_name": long_name} or (
+            ds[k].attrs["units"] == units and ds[k].attrs["long_name"] == long_name)
+    for k in ("t_fall", "fall_ratio", "tension_max", "y_tip_min", "v_tip_max"):
+        assert np.isfinite(ds[k].values).all(), k
+    assert ((ds.fall_ratio > 0.8) & (ds.fall_ratio < 1.0)).all()
+    assert (ds.steps > 0).all() and (ds.wall_time > 0).all()
+    # trajectories on the frame times, NaN after each case stopped (0.02 s after its fall)
+    assert ds.time.attrs["units"] == "s" and ds.time.values[1] == pytest.approx(1 / 500)
+    for k in SERIES:
+        assert ds[k].dims == ("opening", "n_elements", "time")
+    for o in ds.opening.values:
+        for n in ds.n_elements.values:
+            y = ds.tip_y.sel(opening=o, n_elements=n).values
+            ends = np.isfinite(y).sum()
+            assert np.isfinite(y[:ends]).all() and np.isnan(y[ends:]).all()
+            t_last = ds.time.values[ends - 1]
+            assert t_last <= ds.t_fall.sel(opening=o, n_elements=n).item() + 0.02 + 1e-9
+            assert y[0] == pytest.approx(0.0, abs=1e-12)
+            assert np.nanmax(ds.support_tension.sel(opening=o, n_elements=n).values) > 0
+    a = ds.attrs
+    assert a["Conventions"] == "CF-1.10" and a["title"] == "tiny test study"
+    assert "chaints sweep" in a["history"] and "2 MPI ranks" in a["history"]
+    assert a["study"] == tiny["study"].read_text()
+    assert a["length"] == 1.512 and a["fps"] == 500.0 and a["stop_after_fall"] == 0.02
+    # both ranks computed (the dynamic queue hands cases to rank 0 as well)
+    assert "rank 0" in r.stdout and "rank 1" in r.stdout
+    # per-case files named by hash, nothing temporary left
+    files = sorted(p.name for p in tiny["out"].glob("case-*.h5"))
+    assert files == sorted(ds.case_file.values.ravel()) and len(files) == 4
+    assert not list(tiny["out"].glob(".*"))
+
+
+def test_one_rank_equals_two_ranks_bitwise(tiny, tmp_path):
+    r = chaints("sweep", tiny["study"], "-o", tmp_path / "n1")
+    assert r.returncode == 0, r.stderr
+    one = xr.open_dataset(tmp_path / "n1" / "tiny.nc")
+    assert_same_metrics(one, tiny["ds"], [*METRICS, *SERIES, "steps", "function_evals"])
+    assert (one.status.values == tiny["ds"].status.values).all()
+
+
+def test_equals_single_chaints_run(tiny, tmp_path):
+    ds = tiny["ds"]
+    for opening, ne in [(0.087, 24)]:
+        case = tmp_path / "case.yaml"
+        case.write_text(yaml.safe_dump({**TINY_BASE, "opening": opening, "n_elements": ne}))
+        r = chaints("run", case, "-o", tmp_path / "case.h5", "--json")
+        assert r.returncode == 0, r.stderr
+        got = json.loads(r.stdout)
+        for k in METRICS:
+            want = ds[k].sel(opening=opening, n_elements=ne).item()
+            assert got[k] == want or (np.isnan(got[k]) and np.isnan(want)), k
+
+
+def test_rerun_skips_everything(tiny):
+    before = {p.name: p.stat().st_mtime_ns for p in tiny["out"].glob("case-*.h5")}
+    r = chaints("sweep", tiny["study"], ranks=2)
+    assert r.returncode == 0
+    assert "4 already done, 0 to run" in r.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in tiny["out"].glob("case-*.h5")} == before
+    ds = xr.open_dataset(tiny["out"] / "tiny.nc")
+    assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES])
+
+
+def test_killed_sweep_resumes(tiny, tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([CHAINTS, "sweep", str(tiny["study"]), "-o", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env(),
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("case-*.h5"))) < 2 and proc.poll() is None:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in out.glob("case-*.h5")}
+    assert 1 <= len(done) < 4, "the sweep was not killed part way"
+    # a half-written temporary file, as a kill during a write leaves, and a corrupt case file
+    missing = sorted(set(tiny["ds"].case_file.values.ravel()) - set(done))
+    (out / f".{missing[0]}.abc123.tmp").write_bytes(b"partial")
+    (out / missing[-1]).write_bytes(b"\x89HDF\r\n\x1a\n not a complete case file")
+    r = chaints("sweep", tiny["study"], "-o", out)
+    assert r.returncode == 0, r.stderr
+    assert f"{len(done)} already done, {4 - len(done)} to run" in r.stderr
+    assert {p: (out / p).stat().st_ino for p in done} == {p: v[0] for p, v in done.items()}
+    assert {p: (out / p).stat().st_mtime_ns for p in done} == {p: v[1] for p, v in done.items()}
+    assert not list(out.glob(".*.tmp"))
+    ds = xr.open_dataset(out / "tiny.nc")
+    assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES])
+    assert (ds.status.values == "ok").all()
+
+
+def test_restart_recomputes(tiny, tmp_path):
+    out = tmp_path / "again"
+    chaints("sweep", tiny["study"], "-o", out)
+    r = chaints("sweep", tiny["study"], "-o", out, "--restart", "--no-progress")
+    assert r.returncode == 0 and "0 already done, 4 to run" in r.stderr
+    assert_same_metrics(xr.open_dataset(out / "tiny.nc"), tiny["ds"], list(METRICS))
+
+
+def test_failed_case_is_recorded_and_others_finish(tmp_path):
+    study = write_study(tmp_path, "fails", {
+        "base": TINY_BASE, "combine": "zip",
+        "sweep": {"max_steps": [30, 500000, 500000], "opening": [0.045, 0.045, 0.087]}})
+    r = chaints("sweep", study, ranks=2)
+    assert r.returncode == 1, r.stderr                 # a failed case: exit 1, dataset written
+    ds = xr.open_dataset(tmp_path / "fails" / "fails.nc")
+    assert dict(ds.sizes)["case"] == 3 and ds.max_steps.dims == ("case",)
+    assert list(ds.status.values) == ["failed", "ok", "ok"]
+    assert "max_steps 30 reached" in ds.reason.values[0]
+    assert np.isfinite(ds.fall_ratio.values[1:]).all()
+    assert np.isfinite(ds.tip_y.values[0]).sum() > 0    # the part it did compute is kept
+    assert "max_steps 30 reached" in r.stdout           # summary table
+    # the failure is a complete record: a rerun does not recompute it
+    r2 = chaints("sweep", study)
+    assert "3 already done, 0 to run" in r2.stderr and r2.returncode == 1
+
+
+def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
+    out = tmp_path / "sliced"
+    procs = [subprocess.Popen([CHAINTS, "sweep", str(tiny["study"]), "-o", str(out),
+                               "--slice", f"{k}/2", "--no-progress"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
+             for k in (1, 2)]
+    for p in procs:
+        so, se = p.communicate(timeout=300)
+        assert p.returncode == 0, se
+        assert "chaints merge" in so
+    assert not (out / "tiny.nc").exists()               # slices leave the dataset to merge
+    assert len(list(out.glob("case-*.h5"))) == 4
+    r = chaints("merge", out)
+    assert r.returncode == 0, r.stderr
+    ds = xr.open_dataset(out / "tiny.nc")
+    assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES, "steps"])
+    assert (ds.status.values == "ok").all()
+    assert ds.attrs["study"] == tiny["ds"].attrs["study"]
+    assert "chaints merge" in ds.attrs["history"]
