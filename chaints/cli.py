@@ -98,7 +98,7 @@ def _add_plot(sub) -> None:
     p.add_argument("kind", help="figure kind")
     p.add_argument("inputs", type=Path, nargs="+", help="case files (.h5) or one sweep dataset (.nc)")
     p.add_argument("-o", "--output", type=Path,
-                   help="output file (default: <first input stem>_<kind>.png next to it)")
+                   help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate)")
     p.add_argument("--label", action="append", help="legend label per input (repeat, in order)")
     g = p.add_argument_group("sequence")
     g.add_argument("--times-ms", type=_float_list, metavar="T1,T2,...",
@@ -107,8 +107,9 @@ def _add_plot(sub) -> None:
     g = p.add_argument_group("kinematics")
     g.add_argument("--sg-window", type=int, help="Savitzky-Golay window in frames, odd (default 11)")
     g.add_argument("--sg-order", type=int, help="Savitzky-Golay polynomial order (default 3)")
-    g.add_argument("--no-solver", dest="solver", action="store_false", default=None,
-                   help="do not overlay the solver's own velocity and acceleration")
+    g.add_argument("--solver", action=argparse.BooleanOptionalAction, default=None,
+                   help="overlay the solver's own velocity and acceleration "
+                        "(default: for a single case only)")
     g = p.add_argument_group("support")
     g.add_argument("--zoom-ms", type=float, help="half-width of the zoom around the peak, ms (default 10)")
     g = p.add_argument_group("map, convergence")

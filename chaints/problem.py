@@ -9,8 +9,8 @@ has the Jacobian ``shift * diag(I, M) - [[0, I], [df/dx, df/dv]]``, assembled
 through PETSc's COO interface from the model's 2x2 blocks: the pattern is
 fixed once (exact preallocation) and each evaluation hands one value array.
 
-Events (TSEvent) locate t_fall (tip's vy turns positive) and the tip's
-speed maxima; frames at ``fps`` are interpolated from the TS (TSInterpolate),
+Events (TSEvent) locate t_fall (the tip's vy turns positive) and the tip's
+speed maxima (v . a turns negative); frames at ``fps`` are interpolated from the TS (TSInterpolate),
 and the dissipated work is integrated over each step by Gauss quadrature of
 the interpolant, so that the energy ledger can be closed.
 """
@@ -172,23 +172,35 @@ class ChainProblem:
         return self.f[-1] / self.m[-1]
 
 
-def apply_options(case: Case, ts: PETSc.TS) -> dict[str, str]:
-    """Case keys, then the case's ``petsc:`` mapping, then the command line (already in the database).
+def push_options(case: Case) -> dict[str, str]:
+    """Put the case's ``petsc:`` mapping and our defaults under the command line's options.
 
-    Returns the options database as it was, for :func:`restore_options` after
-    the run (PETSc may add names of its own, e.g. for deprecated aliases).
+    Returns the database as it was, for :func:`restore_options` after the
+    run (PETSc may add names of its own, e.g. for deprecated aliases). Call it
+    before the TS exists: TSSetEventHandler reads the -ts_event_* options.
     """
     opts = PETSc.Options()
     before = opts.getAll()
-    for key, value in case.petsc.items():
+    # Events resolved below 1 ns left BDF with step ratios of 1e-3 and a
+    # blown-up next step (T2, at the speed peak); 1 ns is far below a frame.
+    defaults = {"ts_event_dt_min": 1e-9}
+    for key, value in {**defaults, **case.petsc}.items():
         name = key.lstrip("-")
         if not opts.hasName(name):
             opts.setValue(name, "true" if value is True else "false" if value is False else str(value))
+    return before
+
+
+def configure(case: Case, ts: PETSc.TS) -> None:
+    """Case keys first, then the options database (case file's ``petsc:``, command line) wins."""
     ts.setType(case.ts_type)
+    # Full Newton steps ("none", formerly "basic"): the stage predictors are good, and
+    # backtracking made ARKIMEX on T2 take 3257 rejections and 43 s instead of 169 and
+    # 4.6 s (BDF unchanged).
+    ts.getSNES().getLineSearch().setType(PETSc.SNESLineSearch.Type.NONE)
     ts.setTolerances(rtol=case.rtol, atol=case.atol)
     ts.setMaxSteps(case.max_steps)
     ts.setFromOptions()
-    return before
 
 
 def restore_options(before: dict[str, str]) -> None:
@@ -200,6 +212,14 @@ def restore_options(before: dict[str, str]) -> None:
 
 def integrate(case: Case, X0: np.ndarray) -> Trajectory:
     """Release the tip from the rest state ``X0`` (NE+1, 2) and integrate to ``t_end``."""
+    before = push_options(case)
+    try:
+        return _integrate(case, X0)
+    finally:
+        restore_options(before)
+
+
+def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     wall0 = time.perf_counter()
     prob = ChainProblem(case)
     ne = prob.ne
@@ -217,7 +237,6 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
     ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
     ts.setMaxSNESFailures(-1)
     ts.setErrorIfStepFails(False)
-    options_before = apply_options(case, ts)
 
     frame_dt = 1.0 / case.fps
     frames_t: list[float] = []
@@ -225,7 +244,7 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
     frames_w: list[float] = []
     tracker = _Tracker()
     state = {"W": 0.0, "t_fall": math.nan, "tip_at_fall": np.full(2, np.nan),
-             "W_at_fall": math.nan, "next_frame": 0, "at_fall": None}
+             "W_at_fall": math.nan, "next_frame": 0, "at_fall": None, "t_done": 0.0}
     work = PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF)
     Xs = np.zeros((ne + 1, 2))
     Vs = np.zeros((ne + 1, 2))
@@ -259,8 +278,6 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
             ts_.interpolate(a + 0.5 * h * (1.0 + xk), work)
             X, V = nodes_of(work.getArray(readonly=True))
             w += 0.5 * h * wk * model.dissipation_power(X, V, prob.p)
-            if math.isnan(state["t_fall"]):   # peak speed of the fall, before the whip ends it
-                tracker.offer("v_tip", float(np.hypot(*V[-1])), a + 0.5 * h * (1.0 + xk))
         return w
 
     def monitor(ts_, step, t, U) -> None:
@@ -272,6 +289,9 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
             state["next_frame"] = 1
             observe(t, u)
             return
+        if t <= state["t_done"]:
+            return   # TSEvent calls the monitor again for the step that ended on an event
+        state["t_done"] = t
         t0 = ts_.getPrevTime()
         W0 = state["W"]
         while state["next_frame"] * frame_dt <= t * (1 + 1e-12):
@@ -287,14 +307,27 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
             observe(tf, uf)
             state["next_frame"] += 1
         state["W"] = W0 + work_between(ts_, t0, t)
+        if state.pop("fall_pending", False):   # postevent runs before the monitor of its step
+            state["W_at_fall"] = state["W"]
         observe(t, u)
         if case.max_wall is not None and time.perf_counter() - wall0 > case.max_wall:
             raise WallTimeExceeded(f"max_wall {case.max_wall} s exceeded at t = {t:.6g} s")
 
     def indicator(ts_, t, U, fvalue) -> None:
+        """0: tip vy (t_fall, upward crossing); 1: v . a of the tip (speed maxima, downward).
+
+        Both are held at a constant sign until the tip has fallen 1 % of L, so
+        the rest state at t = 0 is not taken for a crossing, and the speed
+        event is switched off after t_fall.
+        """
         X, V = nodes_of(U.getArray(readonly=True))
         armed = X[-1, 1] < armed_depth
         fvalue[0] = V[-1, 1] if armed else -1.0
+        if armed and math.isnan(state["t_fall"]):
+            a = prob.tip_acceleration(X, V)
+            fvalue[1] = V[-1, 0] * a[0] + V[-1, 1] * a[1]
+        else:
+            fvalue[1] = 1.0
 
     def postevent(ts_, events, t, U, forward) -> None:
         X, V = nodes_of(U.getArray(readonly=True))
@@ -304,14 +337,17 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
                 state["tip_at_fall"] = X[-1].copy()
                 state["at_fall"] = (X.copy(), V.copy())
                 tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
-                state["W_at_fall"] = state["W"]
+                state["fall_pending"] = True
                 tracker.offer("y_after_fall", float(X[-1, 1]), t)
                 if case.stop_after_fall is not None:
                     ts_.setMaxTime(min(case.t_end, t + case.stop_after_fall))
+            elif ev == 1:
+                tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
 
     ts.setMonitor(monitor)
-    ts.setEventHandler([1], [False], indicator, postevent)
-    ts.setEventTolerances(tol=1e-9)
+    ts.setEventHandler([1, -1], [False, False], indicator, postevent)
+    ts.setEventTolerances(vtol=[1e-7, 1e-3])
+    configure(case, ts)
 
     X0 = np.asarray(X0, dtype=float)
     U = PETSc.Vec().createWithArray(prob.pack_state(X0, np.zeros_like(X0)), comm=PETSc.COMM_SELF)
@@ -320,8 +356,6 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
         ts.solve(U)
     except WallTimeExceeded as err:
         status, reason = "failed", str(err)
-    finally:
-        restore_options(options_before)
     ts_reason = ts.getConvergedReason()
     t_reached = ts.getTime()
     if status == "ok":

@@ -49,7 +49,8 @@ def run_case(case: Case, output: str | Path | None = None,
     values = _nan_metrics()
     try:
         X0, eq = solve_equilibrium(case)
-        solver.update({f"equilibrium_{k}": v["residual"] for k, v in eq.items()})
+        solver["equilibrium_residual"] = eq["full"]["residual"]
+        solver["equilibrium_method"] = "+".join(f"{k}:{v['method']}" for k, v in eq.items())
         traj = integrate(case, X0)
         solver.update(traj.solver)
         status, reason = traj.status, traj.reason

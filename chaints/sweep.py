@@ -83,11 +83,23 @@ def is_done(path: Path, sc: StudyCase) -> bool:
     return attrs.get("case_json") == case_json(sc.case)
 
 
+STALE_AGE = 120.0    # seconds: a temporary case file untouched this long is a dead writer's
+
+
 def _clean_stale(study: Study, cases: list[StudyCase]) -> None:
-    """Remove temporary files a killed run left for these cases (never another slice's)."""
+    """Remove temporary files a killed run left for these cases (never another slice's).
+
+    Only files untouched for :data:`STALE_AGE`: a live writer (another sweep
+    on the same folder) finishes a file in well under that.
+    """
+    now = time.time()
     for sc in cases:
         for tmp in study.output.glob(f".{sc.filename}.*.tmp"):
-            tmp.unlink(missing_ok=True)
+            try:
+                if now - tmp.stat().st_mtime > STALE_AGE:
+                    tmp.unlink()
+            except FileNotFoundError:
+                pass
 
 
 def run_one(study: Study, sc: StudyCase, petsc_args: list[str], rank: int) -> dict[str, Any]:

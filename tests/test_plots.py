@@ -73,7 +73,7 @@ def _png_ok(path: Path) -> None:
     with Image.open(path) as im:
         w, h = im.size
         assert w > 200 and h > 200
-        assert len(set(im.convert("L").getdata())) > 2  # not blank
+        assert np.unique(np.asarray(im.convert("L"))).size > 2  # not blank
 
 
 def _plot(*args) -> int:

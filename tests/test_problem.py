@@ -72,7 +72,7 @@ def test_with_dissipation_loss_equals_dissipated_work(t2_small):
     res, path = t2_small
     m = res.metrics
     assert 0.2 < m["dissipated_fraction"] < 0.9
-    assert m["energy_error"] < 1e-3      # measured 2e-4 on T2 with NE = 100
+    assert m["energy_error"] < 3e-4      # measured 5.7e-5 on T2 with NE = 100
     e = casefile.read_arrays(path, ["energy/dissipated"])["energy/dissipated"]
     assert np.all(np.diff(e) >= -1e-12)
 
@@ -138,12 +138,14 @@ def test_diverged_step_reports_petsc_reason():
 
 
 def test_bdf_and_arkimex_agree_on_t_fall():
-    base = dict(n_elements=40, t_end=0.6, stop_after_fall=0.0, rtol=1e-6)
+    """T2 (NE = 100): two integrators, each at rtol 1e-6, locate the same fall time."""
+    base = dict(opening=0.045, t_end=0.6, stop_after_fall=0.0, rtol=1e-6)
     bdf = run_case(Case(ts_type="bdf", **base))
     ark = run_case(Case(ts_type="arkimex", **base))
     assert bdf.status == ark.status == "ok"
     assert bdf.solver["ts_type"] == "bdf" and ark.solver["ts_type"] == "arkimex"
     assert ark.metrics["t_fall"] == pytest.approx(bdf.metrics["t_fall"], rel=1e-4)
+    assert ark.metrics["t_fall"] == pytest.approx(0.4977, abs=5e-4)   # MODEL.md: about 0.5 s
 
 
 def test_case_petsc_mapping_reaches_the_ts():

@@ -122,7 +122,9 @@ def test_killed_sweep_resumes(tiny, tmp_path):
     assert 1 <= len(done) < 4, "the sweep was not killed part way"
     # a half-written temporary file, as a kill during a write leaves, and a corrupt case file
     missing = sorted(set(tiny["ds"].case_file.values.ravel()) - set(done))
-    (out / f".{missing[0]}.abc123.tmp").write_bytes(b"partial")
+    stale = out / f".{missing[0]}.abc123.tmp"
+    stale.write_bytes(b"partial")
+    os.utime(stale, (time.time() - 3600, time.time() - 3600))
     (out / missing[-1]).write_bytes(b"\x89HDF\r\n\x1a\n not a complete case file")
     r = chaints("sweep", tiny["study"], "-o", out)
     assert r.returncode == 0, r.stderr
@@ -180,3 +182,35 @@ def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
     assert (ds.status.values == "ok").all()
     assert ds.attrs["study"] == tiny["ds"].attrs["study"]
     assert "chaints merge" in ds.attrs["history"]
+
+
+ABORT_SCRIPT = """
+import sys
+from mpi4py import MPI
+import chaints.sweep as sw
+from chaints.cli import main
+real = sw.run_one
+def run_one(study, sc, petsc_args, rank):
+    if rank == {bad_rank}:
+        raise RuntimeError("injected driver bug")
+    return real(study, sc, petsc_args, rank)
+sw.run_one = run_one
+sys.exit(main(["sweep", sys.argv[1], "-o", sys.argv[2], "--no-progress"]))
+"""
+
+
+@pytest.mark.parametrize("bad_rank", [0, 1])
+def test_exception_on_a_rank_aborts_instead_of_hanging(tiny, tmp_path, bad_rank):
+    from _sweeputil import MPIEXEC
+    import sys
+
+    script = tmp_path / "abort.py"
+    script.write_text(ABORT_SCRIPT.replace("{bad_rank}", str(bad_rank)))
+    t0 = time.time()
+    r = subprocess.run([MPIEXEC, "-n", "2", sys.executable, str(script), str(tiny["study"]),
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
+                       env=env())
+    assert r.returncode != 0
+    assert f"fatal error on rank {bad_rank}" in r.stderr and "injected driver bug" in r.stderr
+    assert time.time() - t0 < 60
+    assert not (tmp_path / "out" / "tiny.nc").exists()
