@@ -355,12 +355,56 @@ def dissipation_power(X, V, p):
     return P
 
 
-# Composite Gauss-Legendre rule on [-1, 1] for the gap-contact energy integral
-_GL_PANELS = 12
-_gx, _gw = np.polynomial.legendre.leggauss(12)
-_GL_X = ((np.arange(_GL_PANELS)[:, None] + 0.5 * (_gx + 1.0)) * 2.0 / _GL_PANELS - 1.0).ravel()
-_GL_W = np.tile(_gw / _GL_PANELS, _GL_PANELS)
+# Gauss-Legendre panels for the gap-contact energy integral
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+_PANEL = 4.0    # panel length in indicator widths gap/c1
 _REACH = 20.0   # sech^2 is below 1e-17 beyond 20 indicator widths
+
+
+@numba.njit(cache=True, inline="always")
+def _spring_energy(l, lref, stiffening):
+    """Antiderivative S of the spring law s, zero at l = lref."""
+    if stiffening:
+        lam = l / lref
+        return lref * lref * (0.5 * lam * lam + 1.0 / lam - 1.5) / 3.0
+    q = l - lref
+    return 0.5 * q * q
+
+
+@numba.njit(cache=True)
+def _gap_term(l, lmid, lref, sign, width, stiff, gx, gw):
+    """S(l) H(l) - S(lmid) H(lmid) - int_lmid^l S H' dx with H = (1 + tanh(sign (x - lref)/width))/2."""
+    lo = min(max(min(l, lmid), lref - _REACH * width), lref + _REACH * width)
+    hi = min(max(max(l, lmid), lref - _REACH * width), lref + _REACH * width)
+    integral = 0.0
+    if hi > lo:
+        npan = int(np.ceil((hi - lo) / (_PANEL * width)))
+        h = (hi - lo) / npan
+        for k in range(npan):
+            c = lo + (k + 0.5) * h
+            for q in range(gx.size):
+                x = c + 0.5 * h * gx[q]
+                t = np.tanh(sign * (x - lref) / width)
+                integral += gw[q] * 0.5 * h * _spring_energy(x, lref, stiff) * 0.5 * sign / width * (1.0 - t * t)
+        if l < lmid:
+            integral = -integral
+    H1 = 0.5 * (1.0 + np.tanh(sign * (l - lref) / width))
+    H0 = 0.5 * (1.0 + np.tanh(sign * (lmid - lref) / width))
+    return _spring_energy(l, lref, stiff) * H1 - _spring_energy(lmid, lref, stiff) * H0 - integral
+
+
+@numba.njit(cache=True)
+def _axial_energy_flat(l, p, gx, gw, out):
+    l0, gap, c1 = p[P_L0], p[P_GAP], p[P_C1]
+    stiff = p[P_STIFF] != 0.0
+    for k in range(l.size):
+        if gap == 0.0:
+            out[k] = p[P_KSO] * _spring_energy(l[k], l0, stiff)
+        else:
+            lmid = l0 - 0.5 * gap
+            width = gap / c1
+            out[k] = (p[P_KSO] * _gap_term(l[k], lmid, l0, 1.0, width, stiff, gx, gw)
+                      + p[P_KSC] * _gap_term(l[k], lmid, l0 - gap, -1.0, width, stiff, gx, gw))
 
 
 def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -369,40 +413,13 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     Without gap it is closed form. With gap, each term K s(l) H(z(l)) is
     integrated by parts, U = K [S H - int S H' dl] with S the closed-form
     antiderivative of s; H' is a sech^2 peak of width gap/c1, so the remainder
-    is a composite Gauss-Legendre sum over the peak. The zero of U is at the
-    middle of the slack range, l = l0 - gap/2.
+    is a Gauss-Legendre sum over panels of two widths across the peak. The
+    zero of U is at the middle of the slack range, l = l0 - gap/2.
     """
-    l = np.asarray(lengths, dtype=float)
-    l0, gap, c1 = p[P_L0], p[P_GAP], p[P_C1]
-    stiff = p[P_STIFF] != 0.0
-    if gap == 0.0:
-        return p[P_KSO] * _spring_energy(l, l0, stiff)
-    lmid = l0 - 0.5 * gap
-    width = gap / c1
-
-    def term(k, lref, sign):
-        # H = (1 + tanh(sign c1 (l - lref) / gap)) / 2
-        def H(x):
-            return 0.5 * (1.0 + np.tanh(sign * (x - lref) / width))
-
-        lo = np.clip(np.minimum(l, lmid), lref - _REACH * width, lref + _REACH * width)
-        hi = np.clip(np.maximum(l, lmid), lref - _REACH * width, lref + _REACH * width)
-        half = 0.5 * (hi - lo)
-        x = (0.5 * (hi + lo))[..., None] + half[..., None] * _GL_X
-        t = np.tanh(sign * (x - lref) / width)
-        dH = 0.5 * sign / width * (1.0 - t * t)
-        integral = np.sign(l - lmid) * (_spring_energy(x, lref, stiff) * dH * _GL_W).sum(-1) * half
-        return k * (_spring_energy(l, lref, stiff) * H(l)
-                    - _spring_energy(lmid, lref, stiff) * H(lmid) - integral)
-
-    return term(p[P_KSO], l0, 1.0) + term(p[P_KSC], l0 - gap, -1.0)
-
-
-def _spring_energy(l, lref, stiffening):
-    if stiffening:
-        lam = l / lref
-        return lref * lref * (0.5 * lam * lam + 1.0 / lam - 1.5) / 3.0
-    return 0.5 * (l - lref) ** 2
+    l = np.ascontiguousarray(lengths, dtype=float)
+    out = np.empty(l.size)
+    _axial_energy_flat(l.reshape(-1), p, _GL_X, _GL_W, out)
+    return out.reshape(l.shape)
 
 
 def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict[str, np.ndarray]:
@@ -414,11 +431,7 @@ def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict
     return {
         "kinetic": 0.5 * (m * (V ** 2).sum(-1)).sum(-1),
         "gravity": p[P_G] * (m * X[..., 1]).sum(-1),
-        # chunks of frames bound the quadrature's temporaries
-        "axial": np.concatenate([axial_energy(c, p).sum(-1).reshape(-1)
-                                 for c in np.array_split(lengths.reshape(-1, lengths.shape[-1]),
-                                                         max(1, lengths.size // 8192))]
-                                ).reshape(lengths.shape[:-1]),
+        "axial": axial_energy(lengths, p).sum(-1),
         # U_b = -4 c_c ln cos(theta/2), the potential of eq. 20
         "bending": (-4.0 * p[P_CC] * np.log(np.cos(0.5 * theta))).sum(-1),
     }
