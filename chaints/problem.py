@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
+import numba
 import numpy as np
 from petsc4py import PETSc
 
@@ -90,10 +91,6 @@ class ChainProblem:
         self._coo = np.zeros(8 * nb + 6 * ne)
         self._Kx = self._coo[: 4 * nb].reshape(nb, 2, 2)
         self._Kv = self._coo[4 * nb: 8 * nb].reshape(nb, 2, 2)
-        self._diag_x = self._coo[8 * nb: 8 * nb + 2 * ne]
-        self._coo[8 * nb + 2 * ne: 8 * nb + 4 * ne] = -1.0
-        self._diag_v = self._coo[8 * nb + 4 * ne:]
-        self._m_v = np.repeat(self.m[1:], 2)
         self.coo_rows, self.coo_cols = self._coo_pattern()
         self.n_function = 0
         self.n_jacobian = 0
@@ -103,25 +100,17 @@ class ChainProblem:
         return 4 * self.ne
 
     def _coo_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns of :attr:`_coo`'s entries; -1 (ignored by PETSc) for pinned node 0."""
         ne = self.ne
         br, bc = model.block_pattern(ne)
+        keep = ((br > 0) & (bc > 0))[:, None]
         r = np.array([0, 0, 1, 1])
         c = np.array([0, 1, 0, 1])
-
-        def base(nodes):  # first unknown of a node; -1 drops pinned node 0
-            return np.where(nodes > 0, 4 * (nodes - 1), -10**9)
-
-        rows = base(br)[:, None] + 2 + r          # v-rows of the row node
-        cx = base(bc)[:, None] + c                # x-columns of the column node
-        cv = cx + 2                               # v-columns
-        rows, cx, cv = (np.where(a < 0, -1, a).ravel() for a in (rows, cx, cv))
-        cx = np.where(rows < 0, -1, cx)
-        cv = np.where(rows < 0, -1, cv)
-        rows = np.where(cx < 0, -1, rows)
-        nodes = np.arange(1, ne + 1)
-        xi = (4 * (nodes - 1)[:, None] + np.array([0, 1])).ravel()
-        vi = xi.reshape(ne, 2) + 2
-        vi = vi.ravel()
+        rows = np.where(keep, 4 * (br[:, None] - 1) + 2 + r, -1).ravel()   # v-rows of the row node
+        cx = np.where(keep, 4 * (bc[:, None] - 1) + c, -1).ravel()         # x-columns
+        cv = np.where(keep, 4 * (bc[:, None] - 1) + 2 + c, -1).ravel()     # v-columns
+        xi = (4 * np.arange(ne)[:, None] + np.array([0, 1])).ravel()
+        vi = xi + 2
         all_rows = np.concatenate([rows, rows, xi, xi, vi])
         all_cols = np.concatenate([cx, cv, xi, vi, vi])
         return all_rows.astype(PETSc.IntType), all_cols.astype(PETSc.IntType)
@@ -134,11 +123,6 @@ class ChainProblem:
         return J
 
     # -- state <-> nodes
-    def unpack(self, u: np.ndarray) -> None:
-        y = u.reshape(self.ne, 4)
-        self.X[1:] = y[:, :2]
-        self.V[1:] = y[:, 2:]
-
     def pack_state(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
         y = np.empty((self.ne, 4))
         y[:, :2] = X[1:]
@@ -148,20 +132,13 @@ class ChainProblem:
     # -- TS callbacks
     def ifunction(self, ts, t, U, Udot, F) -> None:
         self.n_function += 1
-        self.unpack(U.getArray(readonly=True))
-        model.total_forces(self.X, self.V, self.p, self.m, self.f)
-        ud = Udot.getArray(readonly=True).reshape(self.ne, 4)
-        out = F.getArray().reshape(self.ne, 4)
-        out[:, :2] = ud[:, :2] - self.V[1:]
-        out[:, 2:] = self.m[1:, None] * ud[:, 2:] - self.f[1:]
+        _residual(U.getArray(readonly=True), Udot.getArray(readonly=True), self.p, self.m,
+                  self.X, self.V, self.f, F.getArray())
 
     def ijacobian(self, ts, t, U, Udot, shift, J, P) -> None:
         self.n_jacobian += 1
-        self.unpack(U.getArray(readonly=True))
-        model.force_jacobian(self.X, self.V, self.p, self._Kx, self._Kv)
-        np.negative(self._coo[: 8 * model.n_blocks(self.ne)], out=self._coo[: 8 * model.n_blocks(self.ne)])
-        self._diag_x[:] = shift
-        np.multiply(self._m_v, shift, out=self._diag_v)
+        _jacobian_values(U.getArray(readonly=True), shift, self.p, self.m, self.X, self.V,
+                         self._Kx, self._Kv, self._coo)
         P.setValuesCOO(self._coo, addv=PETSc.InsertMode.INSERT_VALUES)
         if J != P:
             J.assemble()
@@ -170,6 +147,39 @@ class ChainProblem:
     def tip_acceleration(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
         model.total_forces(X, V, self.p, self.m, self.f)
         return self.f[-1] / self.m[-1]
+
+
+@numba.njit(cache=True)
+def _unpack(u, X, V):
+    for i in range(X.shape[0] - 1):
+        X[i + 1, 0], X[i + 1, 1] = u[4 * i], u[4 * i + 1]
+        V[i + 1, 0], V[i + 1, 1] = u[4 * i + 2], u[4 * i + 3]
+
+
+@numba.njit(cache=True)
+def _residual(u, udot, p, m, X, V, f, F):
+    """F = [xdot - v ; m vdot - f(x, v)] (eqs. 6-7), node-interleaved."""
+    _unpack(u, X, V)
+    model.total_forces(X, V, p, m, f)
+    for i in range(X.shape[0] - 1):
+        for c in range(2):
+            F[4 * i + c] = udot[4 * i + c] - V[i + 1, c]
+            F[4 * i + 2 + c] = m[i + 1] * udot[4 * i + 2 + c] - f[i + 1, c]
+
+
+@numba.njit(cache=True)
+def _jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
+    """COO values of dF/du + shift dF/dudot in :meth:`ChainProblem._coo_pattern` order."""
+    _unpack(u, X, V)
+    model.force_jacobian(X, V, p, Kx, Kv)
+    nk = 8 * Kx.shape[0]
+    ne = X.shape[0] - 1
+    for k in range(nk):
+        coo[k] = -coo[k]
+    for k in range(2 * ne):
+        coo[nk + k] = shift                                   # dxdot/dx
+        coo[nk + 2 * ne + k] = -1.0                           # -dv/dv in the x rows
+        coo[nk + 4 * ne + k] = shift * m[1 + k // 2]          # m dvdot/dv
 
 
 def push_options(case: Case) -> dict[str, str]:
