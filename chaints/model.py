@@ -326,7 +326,7 @@ def dissipation_power(X, V, p):
     """Power dissipated by the dashpots (eqs. 12, 19) and air drag: >= 0."""
     ne = X.shape[0] - 1
     kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
-    cc, cd, omref, cair = p[P_CC], p[P_CD], p[P_OMREF], p[P_CAIR]
+    cd, omref, cair = p[P_CD], p[P_OMREF], p[P_CAIR]
     P = 0.0
     for e in range(ne):
         dx = X[e + 1, 0] - X[e, 0]
@@ -357,7 +357,7 @@ def dissipation_power(X, V, p):
 
 # Gauss-Legendre panels for the gap-contact energy integral
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
-_PANEL = 4.0    # panel length in indicator widths gap/c1
+_PANEL = 2.0    # panel length in indicator widths gap/c1
 _REACH = 20.0   # sech^2 is below 1e-17 beyond 20 indicator widths
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numba
 import numpy as np
@@ -233,7 +232,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     wall0 = time.perf_counter()
     prob = ChainProblem(case)
     ne = prob.ne
-    L, g = case.length, case.g
+    L = case.length
     ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
     ts.setEquationType(PETSc.TS.EquationType.IMPLICIT)
@@ -378,7 +377,6 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         elif ts_reason == PETSc.TS.ConvergedReason.CONVERGED_ITS and t_reached < ts.getMaxTime():
             status, reason = "failed", f"max_steps {ts.getMaxSteps()} reached at t = {t_reached:.6g} s"
 
-    snes = ts.getSNES()
     solver = {
         "ts_type": ts.getType(),
         "steps": ts.getStepNumber(),
