@@ -372,10 +372,10 @@ def _spring_energy(l, lref, stiffening):
 
 
 @numba.njit(cache=True)
-def _gap_term(l, lmid, lref, sign, width, stiff, gx, gw):
-    """S(l) H(l) - S(lmid) H(lmid) - int_lmid^l S H' dx with H = (1 + tanh(sign (x - lref)/width))/2."""
-    lo = min(max(min(l, lmid), lref - _REACH * width), lref + _REACH * width)
-    hi = min(max(max(l, lmid), lref - _REACH * width), lref + _REACH * width)
+def _gap_term(l, lzero, lref, sign, width, stiff, gx, gw):
+    """S(l) H(l) - S(lzero) H(lzero) - int_lzero^l S H' dx, H = (1 + tanh(sign (x - lref)/width))/2."""
+    lo = min(max(min(l, lzero), lref - _REACH * width), lref + _REACH * width)
+    hi = min(max(max(l, lzero), lref - _REACH * width), lref + _REACH * width)
     integral = 0.0
     if hi > lo:
         npan = int(np.ceil((hi - lo) / (_PANEL * width)))
@@ -386,11 +386,11 @@ def _gap_term(l, lmid, lref, sign, width, stiff, gx, gw):
                 x = c + 0.5 * h * gx[q]
                 t = np.tanh(sign * (x - lref) / width)
                 integral += gw[q] * 0.5 * h * _spring_energy(x, lref, stiff) * 0.5 * sign / width * (1.0 - t * t)
-        if l < lmid:
+        if l < lzero:
             integral = -integral
     H1 = 0.5 * (1.0 + np.tanh(sign * (l - lref) / width))
-    H0 = 0.5 * (1.0 + np.tanh(sign * (lmid - lref) / width))
-    return _spring_energy(l, lref, stiff) * H1 - _spring_energy(lmid, lref, stiff) * H0 - integral
+    H0 = 0.5 * (1.0 + np.tanh(sign * (lzero - lref) / width))
+    return _spring_energy(l, lref, stiff) * H1 - _spring_energy(lzero, lref, stiff) * H0 - integral
 
 
 @numba.njit(cache=True)
@@ -401,10 +401,9 @@ def _axial_energy_flat(l, p, gx, gw, out):
         if gap == 0.0:
             out[k] = p[P_KSO] * _spring_energy(l[k], l0, stiff)
         else:
-            lmid = l0 - 0.5 * gap
             width = gap / c1
-            out[k] = (p[P_KSO] * _gap_term(l[k], lmid, l0, 1.0, width, stiff, gx, gw)
-                      + p[P_KSC] * _gap_term(l[k], lmid, l0 - gap, -1.0, width, stiff, gx, gw))
+            out[k] = (p[P_KSO] * _gap_term(l[k], l0, l0, 1.0, width, stiff, gx, gw)
+                      + p[P_KSC] * _gap_term(l[k], l0, l0 - gap, -1.0, width, stiff, gx, gw))
 
 
 def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -413,8 +412,10 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     Without gap it is closed form. With gap, each term K s(l) H(z(l)) is
     integrated by parts, U = K [S H - int S H' dl] with S the closed-form
     antiderivative of s; H' is a sech^2 peak of width gap/c1, so the remainder
-    is a Gauss-Legendre sum over panels of two widths across the peak. The
-    zero of U is at the middle of the slack range, l = l0 - gap/2.
+    is a Gauss-Legendre sum over panels of two widths across the peak. U is
+    zero at the taut length l0, as without gap; just below l0 the smooth
+    indicator still pulls the element taut, so the slack range is not flat
+    and U there is positive (about 1e-3 J per element at l0 - gap/2).
     """
     l = np.ascontiguousarray(lengths, dtype=float)
     out = np.empty(l.size)

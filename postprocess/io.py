@@ -8,6 +8,7 @@ turns into exit status 2.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,6 +178,12 @@ def case_labels(cases: Sequence[CaseData]) -> list[str]:
     """Labels naming the case keys that differ between ``cases`` (file stem if none do)."""
     if len(cases) == 1:
         c = cases[0]
+        coords = c.attrs.get("sweep_coords")  # a case file of a sweep: its swept values
+        if isinstance(coords, str) and coords.startswith("{"):
+            try:
+                return [", ".join(format_value(k, v) for k, v in json.loads(coords).items())]
+            except (ValueError, AttributeError):
+                pass
         return [f"{c.path.stem} ({format_value('opening', c.params.get('opening'))})"
                 if "opening" in c.params else c.path.stem]
     differing = [k for k in UNITS if k not in ("fps", "t_end", "max_wall", "max_steps")

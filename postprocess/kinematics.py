@@ -13,10 +13,11 @@ heights at the output frames by Savitzky-Golay filtering
 (``scipy.signal.savgol_filter`` with ``deriv = 1, 2`` and ``delta`` = the
 frame interval 1/fps; window length in frames and polynomial order are
 options). The solver's own values (``/tip/velocity``, and
-``/tip/acceleration`` from the model forces) are overlaid as thin lines; in
-(d) they are clipped to the range of the filtered curves, and the solver's
-peak is written in the panel, because the whip's acceleration (thousands of
-g over a fraction of a millisecond) would otherwise flatten everything else.
+``/tip/acceleration`` from the model forces) are overlaid as thin lines
+(by default for a single case only). Panel (d) has a symmetric-log axis,
+linear within +-5 g and logarithmic beyond, because the whip's acceleration
+(thousands of g over a fraction of a millisecond) would otherwise flatten
+the unfolding, where the tip accelerates at a few g.
 
 Phase shading (MODEL.md, 'Phases'; paper section 4), from the case file's
 ``/metrics``:
@@ -141,9 +142,17 @@ def savgol_derivatives(t: np.ndarray, y: np.ndarray, window: int = DEFAULT_WINDO
 # ---------------------------------------------------------------- figure
 
 def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFAULT_WINDOW,
-         sg_order: int = DEFAULT_ORDER, solver: bool = True, **_) -> Path:
-    """Figs. 10-13: the four kinematic panels for one or several cases."""
+         sg_order: int = DEFAULT_ORDER, solver: bool | None = None, **_) -> Path:
+    """Figs. 10-13: the four kinematic panels for one or several cases.
+
+    ``solver`` (overlay the solver's own values) defaults to True for one case
+    and False for several (the overlay of several noisy accelerations hides
+    the filtered curves).
+    """
     import matplotlib.pyplot as plt
+
+    if solver is None:
+        solver = len(cases) == 1
 
     with style.figure_style():
         fig, axes = plt.subplots(2, 2, figsize=(7.5, 6.0), constrained_layout=True)
@@ -172,14 +181,14 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
             L, g = c.length, c.g
             ax_a.plot(t / c.t_ff, y / L, label=c.label, **s)
             ax_b.plot(t, y / L, label=c.label, **s)
-            ax_c.plot(t, v, label=f"{c.label}, S–G" if solver else c.label, **s)
-            ax_d.plot(t, a / g, label=f"{c.label}, S–G" if solver else c.label, **s)
+            ax_c.plot(t, v, label="Savitzky–Golay" if single else c.label, **s)
+            ax_d.plot(t, a / g, **s)
             acc_range = [min(acc_range[0], float(np.min(a / g))), max(acc_range[1], float(np.max(a / g)))]
             if solver:
                 thin = dict(color=s["color"], linestyle="-", linewidth=0.6, alpha=0.6)
-                ax_c.plot(t, c["tip/velocity"][:, 1], label=f"{c.label}, solver" if not single else "solver", **thin)
+                ax_c.plot(t, c["tip/velocity"][:, 1], label="solver", **thin)
                 a_solver = c["tip/acceleration"][:, 1] / g
-                ax_d.plot(t, a_solver, label=f"{c.label}, solver" if not single else "solver", **thin)
+                ax_d.plot(t, a_solver, **thin)
                 i = int(np.argmax(np.abs(a_solver)))
                 solver_peaks.append((c.label, a_solver[i], t[i]))
             if not single and not math.isnan(c.metric("t_fall")):
@@ -201,7 +210,7 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
         ax_d.set_ylim(ylo, yhi)
         from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
 
-        ticks = [v for v in (-1e4, -1e3, -1e2, -5, -1, 0, 5, 1e2, 1e3, 1e4) if ylo <= v <= yhi]
+        ticks = [v for v in (-1e4, -1e3, -1e2, -5, -1, 5, 1e2, 1e3, 1e4) if ylo <= v <= yhi]
         ax_d.yaxis.set_major_locator(FixedLocator(ticks))
         ax_d.yaxis.set_minor_locator(NullLocator())
         ax_d.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}".replace("-", "\u2212")))
@@ -214,10 +223,13 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
         ax_d.set(xlabel="time $t$ [s]", ylabel="vertical acceleration $\\ddot y/g$ [–]",
                  title="(d) vertical acceleration (linear within ±5, log beyond)", xlim=(0, t_max))
         ax_a.legend(loc="lower left")
-        ax_c.legend(loc="lower left")
+        if single:
+            ax_c.legend(loc="lower right")
         note = (f"velocity, acceleration: Savitzky–Golay on the frames, window {sg_window} frames, "
-                f"order {sg_order}; thin lines: the solver's own values")
+                f"order {sg_order}" + ("; thin lines: the solver's own values" if solver else ""))
         if single:
             note += "\n" + phase_note(c0)
+        else:
+            note += "; vertical lines: each case's $t_{fall}$"
         fig.suptitle(note, fontsize=8, y=-0.01, va="top")
         return style.save(fig, output)

@@ -39,7 +39,7 @@ def _values(da) -> np.ndarray:
 
 
 def _fmt(v: float) -> str:
-    return "–" if not np.isfinite(v) else f"{v:.3g}"
+    return "–" if not np.isfinite(v) else f"{v:#.3g}".rstrip(".")
 
 
 def _scalar(v):
@@ -140,7 +140,8 @@ def plot_map(ds, output: str | Path, *, source="dataset", metric: str = DEFAULT_
                 ax.tick_params(axis="x", labelrotation=60)
             ax.set(xlabel=io.axis_label(ds, x_key), ylabel=io.axis_label(ds, y_key))
             ax.grid(False)
-        ax.set_title(f"{metric}" + (f" [{units}]" if units else "") + f" — {Path(str(source)).name}")
+        ax.set_title(f"{io.SHORT.get(metric, metric)}" + (f" [{units}]" if units else "")
+                     + f" — {Path(str(source)).name}")
         return style.save(fig, output)
 
 
@@ -229,11 +230,11 @@ def plot_convergence(ds, output: str | Path, *, source="dataset", metric: str = 
             ax.axhline(ref_fixed, color="#555555", linestyle=(0, (2, 2)), linewidth=1.0,
                        label=f"{ref_name} {ref_fixed:.5g}")
         ax.set_xscale("log")
-        ax.set(xlabel="number of elements NE [–]", ylabel=mlabel, title=f"(a) {metric} against NE")
+        ax.set(xlabel="number of elements NE [–]", ylabel=mlabel, title=f"(a) {io.SHORT.get(metric, metric)} against NE")
         ae.set_xscale("log")
         ae.set_yscale("log")
         ae.set(xlabel="number of elements NE [–]",
-               ylabel=f"|{metric} − ref|" + (f" [{io.units_text(da.attrs.get('units', ''))}]"
+               ylabel=f"|{metric} − " + ("reference|" if ref_fixed is not None else "finest NE|") + (f" [{io.units_text(da.attrs.get('units', ''))}]"
                                              if io.units_text(da.attrs.get('units', '')) else " [–]"),
                title="(b) distance to " + (ref_name if ref_fixed is not None else "the finest NE"))
         for a in (ax, ae):

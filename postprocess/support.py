@@ -4,7 +4,9 @@
 support'); its vertical part is negative (the chain pulls O down). Left: the
 whole record; right: a zoom of ``zoom_ms`` either side of the peak of
 |F_O|, which is marked (value and time) with the metrics ``tension_max`` and
-``t_tension_max``. For one case the components F_Ox/(Mg), F_Oy/(Mg) are
+``t_tension_max`` (the solver's value, located between frames) unless
+the frames disagree with it by more than 25 %, in which case the frames'
+peak is marked and the metric quoted beside it. For one case the components F_Ox/(Mg), F_Oy/(Mg) are
 drawn as well and the phases are shaded (see :mod:`postprocess.kinematics`);
 for several cases only |F_O|/(Mg) is overlaid. At rest |F_O| is about half
 the weight (O carries one strand of the U).
@@ -47,17 +49,26 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, zoom_ms: float = DEFA
                            label="$F_{Ox}/(Mg)$")
                     a.plot(t * 1e3, F[:, 1], color=style.COLORS[2], linestyle="-.", linewidth=1.2,
                            label="$F_{Oy}/(Mg)$")
+            # the peak: the metric (located by the solver between frames) when the frames
+            # agree with it; otherwise the frames' own peak, and the metric is only quoted
+            i = int(np.argmax(mag))
+            t_fr, pk_fr = float(t[i]), float(mag[i])
             t_pk = c.metric("t_tension_max")
             pk = c.metric("tension_max") / (c.mass * c.g)
-            if math.isnan(t_pk):
-                i = int(np.argmax(mag))
-                t_pk, pk = float(t[i]), float(mag[i])
+            text = f"peak {pk:.1f} Mg\nat {t_pk * 1e3:.1f} ms"
+            if math.isnan(t_pk) or not pk <= 1.25 * pk_fr:
+                if not math.isnan(t_pk):
+                    text = (f"frames: peak {pk_fr:.1f} Mg at {t_fr * 1e3:.1f} ms\n"
+                            f"(solver between frames: {pk:.4g} Mg at {t_pk * 1e3:.1f} ms)")
+                else:
+                    text = f"peak {pk_fr:.1f} Mg\nat {t_fr * 1e3:.1f} ms"
+                t_pk, pk = t_fr, pk_fr
             peaks.append(t_pk)
             for a in (ax, az):
                 a.plot(t_pk * 1e3, pk, marker=style.MARKERS[k % 7], color=s["color"],
                        markerfacecolor="white", markersize=6, linestyle="none", zorder=5)
-            az.text(0.97, 0.62 - 0.13 * k, f"peak {pk:.1f} Mg\nat {t_pk * 1e3:.1f} ms",
-                    transform=az.transAxes, fontsize=8, ha="right", va="top", color=s["color"],
+            az.text(0.97, 0.62 - 0.16 * k, text, transform=az.transAxes, fontsize=7.5, ha="right",
+                    va="top", color=s["color"],
                     bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1))
         if single:
             shade_phases(ax, cases[0], scale=1e3)

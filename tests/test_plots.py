@@ -257,3 +257,15 @@ def test_exit_status_from_the_command(tmp_path):
                          capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "no such file" in res.stderr
+
+
+def test_continuum_marked_only_where_it_applies():
+    import xarray as xr
+
+    from postprocess.maps import continuum_applies
+
+    ideal = xr.Dataset(attrs={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
+    paper = xr.Dataset(attrs={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
+    assert continuum_applies(ideal, "fall_ratio")
+    assert not continuum_applies(ideal, "t_fall")
+    assert not continuum_applies(paper, "fall_ratio")
