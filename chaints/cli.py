@@ -155,14 +155,19 @@ def _add_sweep(sub) -> None:
     p.add_argument("--slice", metavar="K/M", dest="slice_spec",
                    help="run only slice K of M (1 <= K <= M), e.g. for a job array; "
                         "then build the dataset with 'chaints merge'")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar or log lines")
+    p.add_argument("--progress", choices=("auto", "bar", "log", "none"), default="auto",
+                   help="progress on rank 0: a tqdm bar, log lines, or none; auto (default): "
+                        "a bar when stderr is a terminal, else log lines (under mpiexec the "
+                        "ranks have no terminal: ask for --progress bar)")
+    p.add_argument("--no-progress", dest="progress", action="store_const", const="none",
+                   help="same as --progress none")
 
 
 def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
     from .sweep import main
 
     return main(args.study, petsc_args=petsc_args, output=args.output, restart=args.restart,
-                slice_spec=args.slice_spec, progress=not args.no_progress)
+                slice_spec=args.slice_spec, progress=args.progress)
 
 
 def _add_merge(sub) -> None:
