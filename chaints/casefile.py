@@ -75,6 +75,7 @@ def write(path: str | Path, *, params: Mapping[str, Any], arrays: Mapping[str, n
                 mg.attrs[name] = float(value)
             mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
             h5.attrs["complete"] = 1
+        os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide results from a shared project folder
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

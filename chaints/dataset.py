@@ -199,6 +199,7 @@ def build(study: Study, *, history: str, petsc_options: list[str] | None = None,
         encoding = {k: {"_FillValue": None} for k in coords}
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
         _append_series(tmp, study, flat, summaries, times)
+        os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide the dataset from a shared project folder
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

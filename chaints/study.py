@@ -63,13 +63,14 @@ def estimated_cost(case: Case) -> float:
     NE^1.5 (more, stiffer modes: more steps, each O(NE)), linearly with the
     simulated time (``t_end``, or about 0.95 t_ff + ``stop_after_fall`` when
     the run stops after the fall), and Coulomb-like dissipation (n near 0)
-    makes the system stiffer: about 3.5 times the steps of n = 1 at n = 0.
-    Only the ordering matters.
+    makes the system much stiffer: exp(3 (1 - n)^2), i.e. about 20 times
+    n = 1 at n = 0 (measured on studies/n_sweep.yaml, NE = 100: n = 1, 0.75,
+    0.5, 0.25, 0 took about 8, 11, 12, 50, 150 s). Only the ordering matters.
     """
     t_sim = case.t_end
     if case.stop_after_fall is not None:
         t_sim = min(t_sim, 0.95 * case.free_fall_time + case.stop_after_fall)
-    return case.n_elements ** 1.5 * t_sim * (1.0 + 2.5 * (1.0 - case.n))
+    return case.n_elements ** 1.5 * t_sim * math.exp(3.0 * (1.0 - case.n) ** 2)
 
 
 @dataclass(frozen=True)

@@ -144,10 +144,12 @@ class Progress:
     The ETA weighs the cases by their estimated cost (the longest run first).
     """
 
-    def __init__(self, study: Study, todo: list[StudyCase], enabled: bool = True,
+    def __init__(self, study: Study, todo: list[StudyCase], mode: str = "auto",
                  stream=None) -> None:
         self.stream = stream or sys.stderr
-        self.enabled = enabled
+        if mode == "auto":
+            mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "log"
+        self.enabled = mode != "none"
         self.cost = {sc.index: sc.cost for sc in todo}
         self.label = {sc.index: sc.label() for sc in todo}
         self.total = len(todo)
@@ -157,7 +159,7 @@ class Progress:
         self.t0 = time.perf_counter()
         self.lock = threading.Lock()
         self.bar = None
-        if enabled and self.total and getattr(self.stream, "isatty", lambda: False)():
+        if mode == "bar" and self.total:
             from tqdm import tqdm
             self.bar = tqdm(total=self.total, desc=study.name, unit="case", file=self.stream,
                             dynamic_ncols=True)
@@ -330,7 +332,7 @@ def format_table(rows: list[dict], limit: int = 60) -> str:
 
 
 def main(study_path: str | Path, *, petsc_args: list[str], output: str | Path | None = None,
-         restart: bool = False, slice_spec: str | None = None, progress: bool = True,
+         restart: bool = False, slice_spec: str | None = None, progress: str = "auto",
          argv: list[str] | None = None) -> int:
     """``chaints sweep``: validate, run the queue, write the dataset (rank 0); the exit status."""
     from mpi4py import MPI
@@ -377,7 +379,7 @@ def main(study_path: str | Path, *, petsc_args: list[str], output: str | Path | 
                   f"{len(part) - len(todo)} already done, {len(todo)} to run on {size} "
                   f"rank{'s' if size > 1 else ''}; output {study.output}",
                   file=sys.stderr, flush=True)
-            prog = Progress(study, todo, enabled=progress)
+            prog = Progress(study, todo, mode=progress)
 
         def on_result(rec):
             records[rec["index"]] = rec
