@@ -203,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .options import split_petsc_args
 
     ours, petsc_args = split_petsc_args(list(sys.argv[1:] if argv is None else argv))
-    parser = _Parser(prog="chaints", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="chaints", description="The free-falling U-folded chain (Markou et al. 2023) "
+                     "on PETSc TS, one case or a parameter study on MPI.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add, _ in COMMANDS.values():
         add(sub)

@@ -181,6 +181,24 @@ def _jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
         coo[nk + 4 * ne + k] = shift * m[1 + k // 2]          # m dvdot/dv
 
 
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel a run uses, on a 3-element chain.
+
+    A sweep calls it on rank 0 first and on the other ranks after a barrier,
+    so that ranks never write and map the same cache files at once.
+    """
+    case = Case(n_elements=3, opening=0.5 * Case().length)
+    prob = ChainProblem(case)
+    u = np.zeros(prob.size)
+    u[0::4] = np.arange(1, 4) * 0.1
+    F = np.zeros(prob.size)
+    _residual(u, u, prob.p, prob.m, prob.X, prob.V, prob.f, F)
+    _jacobian_values(u, 1.0, prob.p, prob.m, prob.X, prob.V, prob._Kx, prob._Kv, prob._coo)
+    model.energies(prob.X, prob.V, prob.p, prob.m)
+    model.support_force(prob.X, prob.V, prob.p)
+    model.dissipation_power(prob.X, prob.V, prob.p)
+
+
 def push_options(case: Case) -> dict[str, str]:
     """Put the case's ``petsc:`` mapping and our defaults under the command line's options.
 

@@ -361,6 +361,14 @@ def main(study_path: str | Path, *, petsc_args: list[str], output: str | Path | 
     init(petsc_args)
 
     try:
+        from .problem import warm_up
+        if rank == 0:
+            warm_up()
+        if size > 1:
+            comm.Barrier()
+            if rank != 0:
+                warm_up()
+
         # 2. rank 0 decides what is left to do
         todo_idx = None
         if rank == 0:
