@@ -17,6 +17,7 @@ from scipy.optimize import brentq
 
 from . import model
 from .case import Case
+from .problem import SNES_REASONS, TS_REASONS
 
 RESIDUAL_TOL = 1e-8   # N, max-norm
 
@@ -155,9 +156,10 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
 
 def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
     tried = []
-    for name, method in (("newtonls", _newton), ("pseudo", _pseudo)):
+    for name, method, names in (("newtonls", _newton, SNES_REASONS), ("pseudo", _pseudo, TS_REASONS)):
         st = _Statics(case, p, X)
-        reason, its = method(st, X)
+        code, its = method(st, X)
+        reason = names.get(code, str(code))
         res = st.max_residual()
         info = {"method": name, "iterations": its, "residual": res, "reason": reason}
         if res <= RESIDUAL_TOL and np.all(np.isfinite(st.X)):

@@ -69,7 +69,7 @@ def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict
     y_ff = -0.5 * case.g * t[before] ** 2
     lead = float(np.max((y_ff - y_tip[before]) / case.length)) if before.any() else nan
 
-    y_min = float(traj.tip_at_fall[1]) if fell else float(np.min(y_tip))
+    y_min = float(traj.state_at_fall[0][-1, 1]) if fell else float(np.min(y_tip))
     a_max, t_amax = best("a_tip")
     ten, t_ten = best("tension")
     fx, t_fx = best("fx")

@@ -10,9 +10,9 @@ through PETSc's COO interface from the model's 2x2 blocks: the pattern is
 fixed once (exact preallocation) and each evaluation hands one value array.
 
 Events (TSEvent) locate t_fall (the tip's vy turns positive) and the tip's
-speed maxima (v . a turns negative); frames at ``fps`` are interpolated from the TS (TSInterpolate),
-and the dissipated work is integrated over each step by Gauss quadrature of
-the interpolant, so that the energy ledger can be closed.
+speed maxima (v . a turns negative); frames at ``fps`` are interpolated from
+the TS (TSInterpolate), and the dissipated work is integrated over each step
+by Gauss quadrature of the interpolant, so that the energy ledger closes.
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ class Trajectory:
     support_force: np.ndarray     # (F, 2)
     dissipated: np.ndarray        # (F,), work done by the dashpots and drag
     t_fall: float
-    tip_at_fall: np.ndarray       # (2,)
     dissipated_at_fall: float
     state_at_fall: tuple[np.ndarray, np.ndarray] | None   # (X, V) at t_fall
     extrema: dict[str, tuple[float, float]]   # name -> (value, time), over steps and frames
@@ -270,8 +269,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     frames_u: list[np.ndarray] = []
     frames_w: list[float] = []
     tracker = _Tracker()
-    state = {"W": 0.0, "t_fall": math.nan, "tip_at_fall": np.full(2, np.nan),
-             "W_at_fall": math.nan, "next_frame": 0, "at_fall": None, "t_done": 0.0}
+    state = {"W": 0.0, "t_fall": math.nan, "W_at_fall": math.nan, "next_frame": 0, "at_fall": None, "t_done": 0.0}
     work = PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF)
     Xs = np.zeros((ne + 1, 2))
     Vs = np.zeros((ne + 1, 2))
@@ -361,7 +359,6 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         for ev in events:
             if ev == 0 and math.isnan(state["t_fall"]):
                 state["t_fall"] = float(t)
-                state["tip_at_fall"] = X[-1].copy()
                 state["at_fall"] = (X.copy(), V.copy())
                 tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
                 state["fall_pending"] = True
@@ -417,6 +414,6 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     return Trajectory(
         time=np.array(frames_t), position=Xf, velocity=Vf, tip_acceleration=acc,
         support_force=model.support_force(Xf, Vf, prob.p), dissipated=np.array(frames_w),
-        t_fall=state["t_fall"], tip_at_fall=state["tip_at_fall"],
+        t_fall=state["t_fall"],
         dissipated_at_fall=state["W_at_fall"], state_at_fall=state["at_fall"],
         extrema=dict(tracker.best), solver=solver, status=status, reason=reason)
