@@ -5,7 +5,9 @@ arrays of shape (NE + 1, 2), in; forces, 2x2 Jacobian blocks, energies out.
 Nothing here knows about PETSc, files or which nodes are pinned: the callers
 drop the rows and columns of pinned nodes.
 
-The kernels are compiled with numba (no Python loop over beads at run time).
+The kernels are compiled with numba (no Python loop over beads at run time)
+with numpy's error model: a degenerate state (two nodes on one point, as a
+Newton iterate can make) gives NaN, which PETSc rejects, instead of raising.
 Parameters travel as one float64 vector built by :func:`pack`; its slots are
 the ``P_*`` constants below.
 """
@@ -56,7 +58,7 @@ def lumped_masses(mass: float, ne: int) -> np.ndarray:
 # --------------------------------------------------------------------------
 # Scalar constitutive laws (inlined into the kernels)
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _spring(l, lref, stiffening):
     """Spring law s(l) and ds/dl: linear, or eq. 13's lambda - lambda^-2."""
     if stiffening:
@@ -65,7 +67,7 @@ def _spring(l, lref, stiffening):
     return l - lref, 1.0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _axial_elastic(l, p):
     """Elastic tension N_c(l) and dN_c/dl with smooth gap contact (eqs. 13-16)."""
     l0 = p[P_L0]
@@ -91,7 +93,7 @@ def _axial_elastic(l, p):
     return n, dn
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _power_law(z, n, eps):
     """Regularised |z|^n sign(z) of eq. 12/19: S_n(z) = z (z^2 + eps^2)^((n-1)/2), S_n'."""
     if n == 1.0:
@@ -103,7 +105,7 @@ def _power_law(z, n, eps):
 # --------------------------------------------------------------------------
 # Forces
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def internal_forces(X, V, p, f):
     """Axial (eqs. 10-16) and bending (eqs. 17-22) nodal forces into ``f`` (overwritten)."""
     ne = X.shape[0] - 1
@@ -146,7 +148,7 @@ def internal_forces(X, V, p, f):
         f[i + 1, 1] -= M * gby
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def total_forces(X, V, p, m, f):
     """All nodal forces f(x, v) of eq. 3: internal, gravity, quadratic air drag (eq. 5)."""
     internal_forces(X, V, p, f)
@@ -181,7 +183,7 @@ def block_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([el_c, bd_c, nodes]))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _put(B, k, a00, a01, a10, a11):
     B[k, 0, 0] = a00
     B[k, 0, 1] = a01
@@ -189,7 +191,7 @@ def _put(B, k, a00, a01, a10, a11):
     B[k, 1, 1] = a11
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def force_jacobian(X, V, p, Kx, Kv):
     """Blocks df_j/dx_k into ``Kx`` and df_j/dv_k into ``Kv`` in :func:`block_pattern` order.
 
@@ -321,7 +323,7 @@ def n_blocks(ne: int) -> int:
 # --------------------------------------------------------------------------
 # Energies, dissipation, support force
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def dissipation_power(X, V, p):
     """Power dissipated by the dashpots (eqs. 12, 19) and air drag: >= 0."""
     ne = X.shape[0] - 1
@@ -361,7 +363,7 @@ _PANEL = 2.0    # panel length in indicator widths gap/c1
 _REACH = 20.0   # sech^2 is below 1e-17 beyond 20 indicator widths
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _spring_energy(l, lref, stiffening):
     """Antiderivative S of the spring law s, zero at l = lref."""
     if stiffening:
@@ -371,7 +373,7 @@ def _spring_energy(l, lref, stiffening):
     return 0.5 * q * q
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gap_term(l, lzero, lref, sign, width, stiff, gx, gw):
     """S(l) H(l) - S(lzero) H(lzero) - int_lzero^l S H' dx, H = (1 + tanh(sign (x - lref)/width))/2."""
     lo = min(max(min(l, lzero), lref - _REACH * width), lref + _REACH * width)
@@ -393,7 +395,7 @@ def _gap_term(l, lzero, lref, sign, width, stiff, gx, gw):
     return _spring_energy(l, lref, stiff) * H1 - _spring_energy(lzero, lref, stiff) * H0 - integral
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _axial_energy_flat(l, p, gx, gw, out):
     l0, gap, c1 = p[P_L0], p[P_GAP], p[P_C1]
     stiff = p[P_STIFF] != 0.0
@@ -445,15 +447,26 @@ def support_force(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
     flat_x = X.reshape(-1, X.shape[-2], 2)
     flat_v = V.reshape(-1, V.shape[-2], 2)
     out = np.empty((flat_x.shape[0], 2))
-    _support_force_frames(flat_x, flat_v, p, out)
+    f3 = np.empty((3, 2))
+    for k in range(flat_x.shape[0]):
+        out[k] = support_force_frame(flat_x[k], flat_v[k], p, f3)
     return out.reshape(X.shape[:-2] + (2,))
 
 
-@numba.njit(cache=True)
-def _support_force_frames(X, V, p, out):
-    # only elements 0, 1 and node 1 act on node 0: a three-node chain suffices
-    f = np.empty((3, 2))
-    for k in range(X.shape[0]):
-        internal_forces(X[k, :3], V[k, :3], p, f)
-        out[k, 0] = f[0, 0]
-        out[k, 1] = f[0, 1]
+@numba.njit(cache=True, error_model="numpy")
+def support_force_frame(X, V, p, f3):
+    """F_O of one state: only element 0 and node 1's moment act on node 0 (three nodes)."""
+    internal_forces(X[:3], V[:3], p, f3)
+    return f3[0, 0], f3[0, 1]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def tip_acceleration(X, V, p, m, f3):
+    """Acceleration of the tip P from its forces (eq. 2): element NE-1, node NE-1's moment,
+    gravity and drag, so the last three nodes suffice."""
+    n = X.shape[0]
+    internal_forces(X[n - 3:], V[n - 3:], p, f3)
+    vx, vy = V[n - 1, 0], V[n - 1, 1]
+    drag = p[P_CAIR] * np.sqrt(vx * vx + vy * vy)
+    mt = m[n - 1]
+    return (f3[2, 0] - drag * vx) / mt, (f3[2, 1] - mt * p[P_G] - drag * vy) / mt

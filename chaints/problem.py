@@ -69,7 +69,8 @@ class _Tracker:
     best: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def offer(self, name: str, value: float, t: float) -> None:
-        if name not in self.best or value > self.best[name][0]:
+        old = self.best.get(name)
+        if old is None or value > old[0]:
             self.best[name] = (float(value), float(t))
 
 
@@ -89,6 +90,7 @@ class ChainProblem:
         self._coo = np.zeros(8 * nb + 6 * ne)
         self._Kx = self._coo[: 4 * nb].reshape(nb, 2, 2)
         self._Kv = self._coo[4 * nb: 8 * nb].reshape(nb, 2, 2)
+        self._f3 = np.zeros((3, 2))
         self.coo_rows, self.coo_cols = self._coo_pattern()
         self.n_function = 0
         self.n_jacobian = 0
@@ -142,19 +144,18 @@ class ChainProblem:
             J.assemble()
 
     # -- observables of a state
-    def tip_acceleration(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
-        model.total_forces(X, V, self.p, self.m, self.f)
-        return self.f[-1] / self.m[-1]
+    def tip_acceleration(self, X: np.ndarray, V: np.ndarray) -> tuple[float, float]:
+        return model.tip_acceleration(X, V, self.p, self.m, self._f3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _unpack(u, X, V):
     for i in range(X.shape[0] - 1):
         X[i + 1, 0], X[i + 1, 1] = u[4 * i], u[4 * i + 1]
         V[i + 1, 0], V[i + 1, 1] = u[4 * i + 2], u[4 * i + 3]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _residual(u, udot, p, m, X, V, f, F):
     """F = [xdot - v ; m vdot - f(x, v)] (eqs. 6-7), node-interleaved."""
     _unpack(u, X, V)
@@ -165,7 +166,7 @@ def _residual(u, udot, p, m, X, V, f, F):
             F[4 * i + 2 + c] = m[i + 1] * udot[4 * i + 2 + c] - f[i + 1, c]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
     """COO values of dF/du + shift dF/dudot in :meth:`ChainProblem._coo_pattern` order."""
     _unpack(u, X, V)
@@ -178,6 +179,24 @@ def _jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
         coo[nk + k] = shift                                   # dxdot/dx
         coo[nk + 2 * ne + k] = -1.0                           # -dv/dv in the x rows
         coo[nk + 4 * ne + k] = shift * m[1 + k // 2]          # m dvdot/dv
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _observe(u, p, m, X, V, f3):
+    """|a_tip|, |v_tip|, |F_O|, |F_Ox|, |F_Oy|, y_tip of the state ``u``."""
+    _unpack(u, X, V)
+    ax, ay = model.tip_acceleration(X, V, p, m, f3)
+    fx, fy = model.support_force_frame(X, V, p, f3)
+    n = X.shape[0] - 1
+    return (np.sqrt(ax * ax + ay * ay), np.sqrt(V[n, 0] ** 2 + V[n, 1] ** 2),
+            np.sqrt(fx * fx + fy * fy), abs(fx), abs(fy), X[n, 1])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _power(u, p, X, V):
+    """Dissipated power of the state ``u``."""
+    _unpack(u, X, V)
+    return model.dissipation_power(X, V, p)
 
 
 def warm_up() -> None:
@@ -193,9 +212,32 @@ def warm_up() -> None:
     F = np.zeros(prob.size)
     _residual(u, u, prob.p, prob.m, prob.X, prob.V, prob.f, F)
     _jacobian_values(u, 1.0, prob.p, prob.m, prob.X, prob.V, prob._Kx, prob._Kv, prob._coo)
+    _observe(u, prob.p, prob.m, prob.X, prob.V, prob._f3)
+    _power(u, prob.p, prob.X, prob.V)
     model.energies(prob.X, prob.V, prob.p, prob.m)
     model.support_force(prob.X, prob.V, prob.p)
-    model.dissipation_power(prob.X, prob.V, prob.p)
+
+
+# Defaults under the case's ``petsc:`` mapping and the command line, chosen by
+# measurement on T2 (benchmarks/README.md):
+SOLVER_DEFAULTS = {
+    # Natural ordering has no fill on the node-interleaved band (nd: 1.39, rcm:
+    # 1.43), so a direct LU is exact and cheapest; GMRES/ILU(0) was overhead.
+    "ksp_type": "preonly",
+    "pc_type": "lu",
+    "pc_factor_mat_ordering_type": "natural",
+    # Events resolved below 1 ns left BDF with step ratios of 1e-3 and a
+    # blown-up next step (T2, at the speed peak); 1 ns is far below a frame.
+    "ts_event_dt_min": 1e-9,
+}
+BDF_DEFAULTS = {
+    # Order 5 with safety 0.4: 1242 steps instead of BDF2's 3580 on T2, and the
+    # frames match a tight run to 4e-8 m instead of 4e-5 m at the same rtol.
+    "ts_bdf_order": 5,
+    "ts_adapt_safety": 0.4,
+    # A 1 us first step after an event keeps BDF5's history consistent there.
+    "ts_event_post_event_step": 1e-6,
+}
 
 
 def push_options(case: Case) -> dict[str, str]:
@@ -207,9 +249,10 @@ def push_options(case: Case) -> dict[str, str]:
     """
     opts = PETSc.Options()
     before = opts.getAll()
-    # Events resolved below 1 ns left BDF with step ratios of 1e-3 and a
-    # blown-up next step (T2, at the speed peak); 1 ns is far below a frame.
-    defaults = {"ts_event_dt_min": 1e-9}
+    ts_type = opts.getString("ts_type", str(case.petsc.get("ts_type", case.ts_type)))
+    defaults = dict(SOLVER_DEFAULTS)
+    if ts_type == "bdf":
+        defaults.update(BDF_DEFAULTS)
     for key, value in {**defaults, **case.petsc}.items():
         name = key.lstrip("-")
         if not opts.hasName(name):
@@ -276,23 +319,21 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     armed_depth = -0.01 * L
 
     def nodes_of(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        y = u.reshape(ne, 4)
-        Xs[1:] = y[:, :2]
-        Vs[1:] = y[:, 2:]
+        _unpack(u, Xs, Vs)
         return Xs, Vs
 
     def observe(t: float, u: np.ndarray) -> None:
-        X, V = nodes_of(u)
-        a = prob.tip_acceleration(X, V)
-        tracker.offer("a_tip", float(np.hypot(*a)), t)
-        if math.isnan(state["t_fall"]):
-            tracker.offer("v_tip", float(np.hypot(*V[-1])), t)
-        fo = model.support_force(X, V, prob.p)
-        tracker.offer("tension", float(np.hypot(*fo)), t)
-        tracker.offer("fx", abs(float(fo[0])), t)
-        tracker.offer("fy", abs(float(fo[1])), t)
-        if not math.isnan(state["t_fall"]) and t >= state["t_fall"]:
-            tracker.offer("y_after_fall", float(X[-1, 1]), t)
+        a, v, fo, fx, fy, y = _observe(u, prob.p, prob.m, Xs, Vs, prob._f3)
+        offer = tracker.offer
+        offer("a_tip", a, t)
+        fell = not math.isnan(state["t_fall"])
+        if not fell:
+            offer("v_tip", v, t)
+        offer("tension", fo, t)
+        offer("fx", fx, t)
+        offer("fy", fy, t)
+        if fell and t >= state["t_fall"]:
+            offer("y_after_fall", y, t)
 
     def work_between(ts_, a: float, b: float) -> float:
         """Dissipated work over [a, b] in one step: 3-point Gauss on the TS interpolant."""
@@ -301,8 +342,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         w = 0.0
         for xk, wk in zip(xg, wg):
             ts_.interpolate(a + 0.5 * h * (1.0 + xk), work)
-            X, V = nodes_of(work.getArray(readonly=True))
-            w += 0.5 * h * wk * model.dissipation_power(X, V, prob.p)
+            w += 0.5 * h * wk * _power(work.getArray(readonly=True), prob.p, Xs, Vs)
         return w
 
     def monitor(ts_, step, t, U) -> None:
@@ -349,8 +389,8 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         armed = X[-1, 1] < armed_depth
         fvalue[0] = V[-1, 1] if armed else -1.0
         if armed and math.isnan(state["t_fall"]):
-            a = prob.tip_acceleration(X, V)
-            fvalue[1] = V[-1, 0] * a[0] + V[-1, 1] * a[1]
+            ax, ay = prob.tip_acceleration(X, V)
+            fvalue[1] = V[-1, 0] * ax + V[-1, 1] * ay
         else:
             fvalue[1] = 1.0
 

@@ -12,9 +12,10 @@ from chaints import casefile
 
 L, G = 1.512, 9.81
 # MODEL.md's energy-conserving limit: no dissipation, no gap, tiny c_c, narrow opening, NE = 100.
-# rtol 1e-4 lets BDF damp the (unresolved) axial vibrations: 2 s instead of 90 s, same kinematics.
+# Undamped axial vibrations: A-stable BDF2 at rtol 1e-4 damps them unresolved (2 s, same
+# kinematics); the default BDF5 is not A-stable and has to resolve them (186k steps, 27 s).
 CONSERVATIVE = dict(k_d=0.0, c_d=0.0, gap=0.0, c_c=1e-6, opening=0.02, t_end=0.6,
-                    stop_after_fall=0.0, rtol=1e-4, atol=1e-6)
+                    stop_after_fall=0.0, rtol=1e-4, atol=1e-6, petsc={"ts_bdf_order": 2})
 
 
 def continuum_time(x: float) -> float:
@@ -54,7 +55,7 @@ def test_without_dissipation_energy_is_conserved(conservative):
     e = casefile.read_arrays(path, ["energy/kinetic", "energy/gravity", "energy/axial",
                                     "energy/bending", "energy/dissipated"])
     assert np.all(e["energy/dissipated"] == 0.0)
-    # what the BDF damps numerically at rtol 1e-4 (measured 2.2e-3 of the released energy)
+    # what BDF2 damps numerically at rtol 1e-4 (measured 2.2e-3 of the released energy)
     assert res.metrics["energy_error"] < 5e-3
     assert res.metrics["fall_ratio"] < 0.87   # faster than free fall, near 0.847
 
