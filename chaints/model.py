@@ -103,6 +103,43 @@ def _power_law(z, n, eps):
 
 
 # --------------------------------------------------------------------------
+# Geometry of one element and one bend (inlined into the kernels)
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _element(X, V, e):
+    """Element e = (e, e+1), eqs. 8-11: length l, tangent t, relative velocity w, ldot = t . w."""
+    dx = X[e + 1, 0] - X[e, 0]
+    dy = X[e + 1, 1] - X[e, 1]
+    l = np.sqrt(dx * dx + dy * dy)
+    tx, ty = dx / l, dy / l
+    wx = V[e + 1, 0] - V[e, 0]
+    wy = V[e + 1, 1] - V[e, 1]
+    return l, tx, ty, wx, wy, tx * wx + ty * wy
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _bend(X, V, i):
+    """Turn theta at node i (eq. 9), its gradients (MODEL.md) and rate thetadot (eq. 21).
+
+    Returns theta, thetadot, the elements a = x_i - x_{i-1}, b = x_{i+1} - x_i,
+    their squared lengths and dtheta/dx_{i-1} = perp(a)/|a|^2, dtheta/dx_{i+1} =
+    perp(b)/|b|^2 (dtheta/dx_i is minus their sum).
+    """
+    ax = X[i, 0] - X[i - 1, 0]
+    ay = X[i, 1] - X[i - 1, 1]
+    bx = X[i + 1, 0] - X[i, 0]
+    by = X[i + 1, 1] - X[i, 1]
+    theta = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+    la2 = ax * ax + ay * ay
+    lb2 = bx * bx + by * by
+    gax, gay = -ay / la2, ax / la2
+    gbx, gby = -by / lb2, bx / lb2
+    thdot = (gax * (V[i - 1, 0] - V[i, 0]) + gay * (V[i - 1, 1] - V[i, 1])
+             + gbx * (V[i + 1, 0] - V[i, 0]) + gby * (V[i + 1, 1] - V[i, 1]))
+    return theta, thdot, ax, ay, bx, by, la2, lb2, gax, gay, gbx, gby
+
+
+# --------------------------------------------------------------------------
 # Forces
 
 @numba.njit(cache=True, error_model="numpy")
@@ -112,11 +149,7 @@ def internal_forces(X, V, p, f):
     f[:] = 0.0
     kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
     for e in range(ne):
-        dx = X[e + 1, 0] - X[e, 0]
-        dy = X[e + 1, 1] - X[e, 1]
-        l = np.sqrt(dx * dx + dy * dy)
-        tx, ty = dx / l, dy / l
-        ldot = tx * (V[e + 1, 0] - V[e, 0]) + ty * (V[e + 1, 1] - V[e, 1])
+        l, tx, ty, _, _, ldot = _element(X, V, e)
         nc, _ = _axial_elastic(l, p)
         sd, _ = _power_law(ldot / vref, nexp, eps)
         N = nc + kd * sd
@@ -126,18 +159,8 @@ def internal_forces(X, V, p, f):
         f[e + 1, 1] -= N * ty
     cc, cd, omref = p[P_CC], p[P_CD], p[P_OMREF]
     for i in range(1, ne):
-        ax = X[i, 0] - X[i - 1, 0]
-        ay = X[i, 1] - X[i - 1, 1]
-        bx = X[i + 1, 0] - X[i, 0]
-        by = X[i + 1, 1] - X[i, 1]
-        theta = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
-        la2 = ax * ax + ay * ay
-        lb2 = bx * bx + by * by
-        gax, gay = -ay / la2, ax / la2          # dtheta/dx_{i-1}
-        gbx, gby = -by / lb2, bx / lb2          # dtheta/dx_{i+1}
-        gix, giy = -(gax + gbx), -(gay + gby)   # dtheta/dx_i
-        thdot = (gax * V[i - 1, 0] + gay * V[i - 1, 1] + gix * V[i, 0] + giy * V[i, 1]
-                 + gbx * V[i + 1, 0] + gby * V[i + 1, 1])
+        theta, thdot, _, _, _, _, _, _, gax, gay, gbx, gby = _bend(X, V, i)
+        gix, giy = -(gax + gbx), -(gay + gby)
         sd, _ = _power_law(thdot / omref, nexp, eps)
         M = 2.0 * cc * np.tan(0.5 * theta) + cd * sd
         f[i - 1, 0] -= M * gax
@@ -200,13 +223,7 @@ def force_jacobian(X, V, p, Kx, Kv):
     ne = X.shape[0] - 1
     kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
     for e in range(ne):
-        dx = X[e + 1, 0] - X[e, 0]
-        dy = X[e + 1, 1] - X[e, 1]
-        l = np.sqrt(dx * dx + dy * dy)
-        tx, ty = dx / l, dy / l
-        wx = V[e + 1, 0] - V[e, 0]
-        wy = V[e + 1, 1] - V[e, 1]
-        ldot = tx * wx + ty * wy
+        l, tx, ty, wx, wy, ldot = _element(X, V, e)
         nc, dnc = _axial_elastic(l, p)
         sd, dsd = _power_law(ldot / vref, nexp, eps)
         N = nc + kd * sd
@@ -245,15 +262,7 @@ def force_jacobian(X, V, p, Kx, Kv):
     Bm = np.empty((2, 2))
     base = 4 * ne
     for i in range(1, ne):
-        ax = X[i, 0] - X[i - 1, 0]
-        ay = X[i, 1] - X[i - 1, 1]
-        bx = X[i + 1, 0] - X[i, 0]
-        by = X[i + 1, 1] - X[i, 1]
-        theta = np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
-        la2 = ax * ax + ay * ay
-        lb2 = bx * bx + by * by
-        g[0, 0], g[0, 1] = -ay / la2, ax / la2
-        g[2, 0], g[2, 1] = -by / lb2, bx / lb2
+        theta, thdot, ax, ay, bx, by, la2, lb2, g[0, 0], g[0, 1], g[2, 0], g[2, 1] = _bend(X, V, i)
         g[1, 0], g[1, 1] = -(g[0, 0] + g[2, 0]), -(g[0, 1] + g[2, 1])
         # A = d(perp(a)/|a|^2)/da, symmetric: the Hessian blocks of theta
         A[0, 0] = 2.0 * ax * ay / (la2 * la2)
@@ -275,9 +284,6 @@ def force_jacobian(X, V, p, Kx, Kv):
                 H[2, 0, r, c] = 0.0
                 H[2, 1, r, c] = -Bm[r, c]
                 H[2, 2, r, c] = Bm[r, c]
-        thdot = 0.0
-        for j in range(3):
-            thdot += g[j, 0] * V[i - 1 + j, 0] + g[j, 1] * V[i - 1 + j, 1]
         th2 = np.tan(0.5 * theta)
         M = 2.0 * cc * th2
         dmc = cc * (1.0 + th2 * th2)
@@ -331,23 +337,11 @@ def dissipation_power(X, V, p):
     cd, omref, cair = p[P_CD], p[P_OMREF], p[P_CAIR]
     P = 0.0
     for e in range(ne):
-        dx = X[e + 1, 0] - X[e, 0]
-        dy = X[e + 1, 1] - X[e, 1]
-        l = np.sqrt(dx * dx + dy * dy)
-        ldot = (dx * (V[e + 1, 0] - V[e, 0]) + dy * (V[e + 1, 1] - V[e, 1])) / l
+        ldot = _element(X, V, e)[5]
         sd, _ = _power_law(ldot / vref, nexp, eps)
         P += kd * sd * ldot
     for i in range(1, ne):
-        ax = X[i, 0] - X[i - 1, 0]
-        ay = X[i, 1] - X[i - 1, 1]
-        bx = X[i + 1, 0] - X[i, 0]
-        by = X[i + 1, 1] - X[i, 1]
-        la2 = ax * ax + ay * ay
-        lb2 = bx * bx + by * by
-        gax, gay = -ay / la2, ax / la2
-        gbx, gby = -by / lb2, bx / lb2
-        thdot = (gax * (V[i - 1, 0] - V[i, 0]) + gay * (V[i - 1, 1] - V[i, 1])
-                 + gbx * (V[i + 1, 0] - V[i, 0]) + gby * (V[i + 1, 1] - V[i, 1]))
+        thdot = _bend(X, V, i)[1]
         sd, _ = _power_law(thdot / omref, nexp, eps)
         P += cd * sd * thdot
     if cair != 0.0:
