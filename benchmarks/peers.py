@@ -169,6 +169,7 @@ class PeerResult:
     frame_t: np.ndarray
     tip: np.ndarray                 # (F, 2) tip position at frame_t
     extra: dict = field(default_factory=dict)
+    cpu: float = math.nan           # process CPU time of the solve
 
 
 def frame_times(case, t_end):
@@ -186,16 +187,16 @@ def run_solve_ivp(case, X0, t_end) -> PeerResult:
     ev.direction = 1.0
 
     tf = frame_times(case, t_end)
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     sol = solve_ivp(ch.rhs, (0.0, t_end), y0, method="BDF", rtol=case.rtol, atol=case.atol,
                     jac_sparsity=ch.sparsity(), dense_output=True, events=ev, first_step=1e-6)
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     t_fall = float(sol.t_events[0][0]) if len(sol.t_events[0]) else math.nan
     tf = tf[tf <= sol.t[-1]]
     tip = sol.sol(tf).T.reshape(-1, ch.ne, 4)[:, -1, :2]
     return PeerResult("scipy solve_ivp BDF", wall, sol.t.size - 1,
                       sol.nfev, sol.njev, t_fall, tf, tip,
-                      {"status": sol.status, "message": sol.message, "nlu": sol.nlu})
+                      {"status": sol.status, "message": sol.message, "nlu": sol.nlu}, cpu)
 
 
 def run_odeint(case, X0, t_end, sample_rate=20000.0) -> PeerResult:
@@ -205,16 +206,16 @@ def run_odeint(case, X0, t_end, sample_rate=20000.0) -> PeerResult:
     k = int(round(sample_rate / case.fps))
     tf = frame_times(case, t_end)
     ts = np.linspace(0.0, tf[-1], (tf.size - 1) * k + 1)
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     Y, info = odeint(ch.rhs_odeint, y0, ts, ml=ml, mu=mu, rtol=case.rtol, atol=case.atol,
                      full_output=True, h0=1e-6, mxstep=500000)
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     S = Y.reshape(-1, ch.ne, 4)
     t_fall = _odeint_fall(ch, ts, S, -0.01 * case.length)
     return PeerResult("scipy odeint LSODA", wall, int(info["nst"][-1]), int(info["nfe"][-1]),
                       int(info["nje"][-1]), t_fall, ts[::k], S[::k, -1, :2],
                       {"message": info["message"], "ml": ml, "mu": mu,
-                       "methods": np.unique(info["mused"]).tolist()})
+                       "methods": np.unique(info["mused"]).tolist()}, cpu)
 
 
 def _odeint_fall(ch, ts, S, depth):

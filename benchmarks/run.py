@@ -1,6 +1,6 @@
 """Issue 4 benchmark: chaints against scipy peers on T2, per-step scaling, profile, sweep.
 
-    .venv/bin/python benchmarks/run.py                 # everything (~3-5 min)
+    .venv/bin/python benchmarks/run.py                 # everything (~4-5 min on a quiet 2-core box)
     .venv/bin/python benchmarks/run.py --quick         # no solve_ivp, NE <= 200, 1 repeat
     .venv/bin/python benchmarks/run.py --skip-peers    # chaints only
 
@@ -11,9 +11,13 @@ Times are the integration only (``chaints.problem.integrate`` for chaints,
 the ``solve_ivp``/``odeint`` call for the peers); the rest shape is computed
 once by ``chaints.equilibrium.solve_equilibrium`` and shared by all.
 
-Accuracy is against a tight chaints run (BDF order 5, rtol 1e-10, atol
+Accuracy is against a tight chaints run (BDF order 4, rtol 1e-10, atol
 1e-12): the largest tip-position distance over the 2000 fps frames up to
 t_fall, and |t_fall - t_fall,ref|.
+
+chaints rows: the shipped defaults (``chaints.problem.SOLVER_DEFAULTS`` and
+``BDF_DEFAULTS``), and the same code with PETSc's stock BDF settings put
+back on the options database (``STOCK``), which shows what the defaults buy.
 """
 
 from __future__ import annotations
@@ -44,17 +48,22 @@ from chaints.case import load_case  # noqa: E402
 from chaints.equilibrium import solve_equilibrium  # noqa: E402
 from chaints.problem import integrate  # noqa: E402
 
-from benchmarks import levers, peers  # noqa: E402
+from benchmarks import peers  # noqa: E402
 
 T2 = ROOT / "studies" / "paper_T2.yaml"
-sys.modules.setdefault("benchmarks.run", sys.modules[__name__])   # levers patch *this* module
 
-# Options measured to be the fastest at equal or better accuracy (README.md).
-RECOMMENDED = ("-ts_bdf_order 5 -ts_adapt_safety 0.4 -ksp_type preonly -pc_type lu "
-               "-snes_linesearch_type basic")
+# PETSc's own values for what chaints.problem's SOLVER_DEFAULTS / BDF_DEFAULTS set:
+# TSBDF order 2, TSAdapt basic safety 0.9, KSP GMRES, PC ILU(0) (the default PC of a
+# sequential AIJ matrix), whose default ordering is natural. The event options
+# (-ts_event_post_event_step, -ts_event_dt_min) are left at chaints' values.
+STOCK = ("-ts_bdf_order 2 -ts_adapt_safety 0.9 -ksp_type gmres -pc_type ilu "
+         "-pc_factor_mat_ordering_type natural")
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
-TIGHT_OPTS = "-ts_bdf_order 5 -ksp_type preonly -pc_type lu"
-HEADLINE = "chaints, recommended options + code levers"
+TIGHT_OPTS = "-ts_bdf_order 4 -ksp_type preonly -pc_type lu -snes_linesearch_type bt"
+HEADLINE = "chaints (shipped defaults)"
+STOCK_NAME = "chaints with PETSc's stock BDF2 settings"
+ODEINT = "scipy odeint LSODA, banded FD Jacobian"
+SOLVE_IVP = "scipy solve_ivp BDF, jac_sparsity"
 
 
 # --------------------------------------------------------------------------
@@ -64,7 +73,7 @@ def _parse(opts: str) -> list[tuple[str, str]]:
     toks, out, i = opts.split(), [], 0
     while i < len(toks):
         name = toks[i].lstrip("-")
-        if i + 1 < len(toks) and not toks[i + 1].startswith("-"):
+        if i + 1 < len(toks) and not re.match(r"-[A-Za-z]", toks[i + 1]):  # "-1" is a value
             out.append((name, toks[i + 1]))
             i += 2
         else:
@@ -90,20 +99,12 @@ class petsc_options:
             db.delValue(k)
 
 
-def run_chaints(case, X0, opts: str = "", patched: bool = False, repeats: int = 1):
-    """Best-of-``repeats`` chaints integration with ``opts``; returns the fastest Trajectory.
-
-    ``patched``: with the code levers of ``benchmarks/levers.py`` (fused numba
-    IFunction/IJacobian, O(1) observers, lean monitor) monkeypatched in.
-    """
+def run_chaints(case, X0, opts: str = "", repeats: int = 1):
+    """Best-of-``repeats`` chaints integration with ``opts`` on top of the shipped defaults."""
     best = None
     for _ in range(repeats):
         with petsc_options(opts):
-            if patched:
-                with levers.all_levers():
-                    tr = integrate(case, X0)
-            else:
-                tr = integrate(case, X0)
+            tr = integrate(case, X0)
         if tr.status != "ok":
             raise RuntimeError(f"chaints {opts!r}: {tr.reason}")
         if best is None or tr.solver["wall_time"] < best.solver["wall_time"]:
@@ -124,93 +125,116 @@ def accuracy(ref, t, tip, t_fall):
     return float(err), abs(t_fall - ref.t_fall)
 
 
-def row(name, wall, steps, nf, nj, t_fall, acc, base):
+def row(name, wall, cpu, steps, nf, nj, t_fall, acc):
     err, dtf = acc
-    return {"solver": name, "wall": wall, "steps": steps, "F": nf, "J": nj, "t_fall": t_fall,
-            "tip_err": err, "dt_fall": dtf, "base": base}
+    return {"solver": name, "wall": wall, "cpu": cpu, "steps": steps, "F": nf, "J": nj,
+            "t_fall": t_fall, "tip_err": err, "dt_fall": dtf}
 
 
-def print_main_table(rows, ref_idx_name):
+def print_main_table(rows, base_name):
     print()
-    print("T2 (NE = 100), t_end = %s s; ratios = wall / wall of '%s'" % (ARGS.t_end, ref_idx_name))
-    hdr = (f"| {'solver':<44} | {'wall s':>8} | {'ratio':>7} | {'steps':>6} | {'F evals':>8} | "
-           f"{'J evals':>7} | {'t_fall s':>10} | {'dt_fall s':>10} | {'max tip err m':>13} |")
+    print(f"T2 (NE = 100), t_end = {ARGS.t_end} s, rtol 1e-6, atol 1e-8 for all; "
+          f"ratios = time / time of '{base_name}'")
+    hdr = (f"| {'solver':<44} | {'wall s':>7} | {'ratio':>6} | {'CPU s':>7} | {'ratio':>6} | "
+           f"{'steps':>5} | {'F evals':>7} | {'J evals':>7} | {'t_fall s':>10} | {'dt_fall s':>9} | "
+           f"{'max tip err m':>13} |")
     print(hdr)
     print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
-    base = next(r["wall"] for r in rows if r["solver"] == ref_idx_name)
+    base = next(r for r in rows if r["solver"] == base_name)
     for r in rows:
-        print(f"| {r['solver']:<44} | {r['wall']:8.3f} | {r['wall'] / base:7.1f} | {r['steps']:6d} | "
-              f"{r['F']:8d} | {r['J']:7d} | {r['t_fall']:10.7f} | {r['dt_fall']:10.2e} | "
-              f"{r['tip_err']:13.2e} |")
+        print(f"| {r['solver']:<44} | {r['wall']:7.3f} | {r['wall'] / base['wall']:6.1f} | "
+              f"{r['cpu']:7.3f} | {r['cpu'] / base['cpu']:6.1f} | {r['steps']:5d} | {r['F']:7d} | "
+              f"{r['J']:7d} | {r['t_fall']:10.7f} | {r['dt_fall']:9.2e} | {r['tip_err']:13.2e} |")
 
 
 # --------------------------------------------------------------------------
 # Sections
 
+def _timed_chaints(case, X0, opts):
+    c0 = time.process_time()
+    tr = run_chaints(case, X0, opts)
+    tr.solver["cpu_time"] = time.process_time() - c0
+    return tr
+
+
 def main_comparison(case, X0):
     print(f"rest shape: lowest node y = {X0[:, 1].min():.4f} m")
+    print(f"stock options: {STOCK}")
     print("warm-up ...", flush=True)
     run_chaints(case, X0)
-    run_chaints(case, X0, RECOMMENDED, patched=True)
-    print(f"patched vs shipped code: max |difference| of F and J = {levers.check(case, X0):.2e}, "
-          f"of tip acceleration / support force (relative) = {levers.check_observers(case, X0):.2e}")
-    a = run_chaints(case, X0, RECOMMENDED)
-    b = run_chaints(case, X0, RECOMMENDED, patched=True)
-    same = (np.array_equal(a.position, b.position) and a.t_fall == b.t_fall
-            and np.array_equal(a.dissipated, b.dissipated) and a.extrema == b.extrema)
-    print(f"patched vs shipped code, same options: trajectories, events, ledger and extrema "
-          f"bit-identical: {same}")
+    run_chaints(case, X0, STOCK)
 
     tight = case.model_copy(update=TIGHT)
     w0 = time.perf_counter()
     ref = run_chaints(tight, X0, TIGHT_OPTS)
-    print(f"reference: chaints BDF5 rtol 1e-10 atol 1e-12: t_fall = {ref.t_fall:.9f} s, "
+    print(f"reference: chaints BDF4 rtol 1e-10 atol 1e-12, LU, bt line search: t_fall = {ref.t_fall:.9f} s, "
           f"{ref.solver['steps']} steps, {time.perf_counter() - w0:.1f} s", flush=True)
 
-    rows = []
-    configs = [
-        ("chaints, shipped defaults (BDF2)", "", False),
-        ("chaints, recommended options", RECOMMENDED, False),
-        (HEADLINE, RECOMMENDED, True),
-    ]
-    for name, opts, patched in configs:
-        tr = run_chaints(case, X0, opts, patched, repeats=ARGS.repeats)
-        s = tr.solver
-        rows.append(row(name, s["wall_time"], s["steps"], s["function_evals"], s["jacobian_evals"],
-                        tr.t_fall, accuracy(ref, tr.time, tr.position[:, -1], tr.t_fall), name))
-        print(f"  {name}: {s['wall_time']:.3f} s", flush=True)
-    if not ARGS.skip_peers:
-        def odeint_best():
-            rs = [peers.run_odeint(case, X0, ARGS.t_end) for _ in range(1 if ARGS.quick else 2)]
-            return min(rs, key=lambda r: r.wall)
-        runs = [("scipy odeint LSODA, banded FD Jacobian", odeint_best)]
-        if not ARGS.quick:
-            runs.append(("scipy solve_ivp BDF, jac_sparsity",
-                         lambda: peers.run_solve_ivp(case, X0, ARGS.t_end)))
-        for name, fn in runs:
-            print(f"  {name} ...", flush=True)
-            r = fn()
-            rows.append(row(name, r.wall, r.steps, r.n_f, r.n_jac, r.t_fall,
-                            accuracy(ref, r.frame_t, r.tip, r.t_fall), name))
-            print(f"    {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}", flush=True)
+    configs = [(HEADLINE, ""), (STOCK_NAME, STOCK)]
+    best: dict[str, dict] = {}
+
+    def keep(name, wall, cpu, make_row):
+        b = best.get(name)
+        if b is None:
+            best[name] = make_row()
+            b = best[name]
+        b["wall"] = min(b["wall"], wall)
+        b["cpu"] = min(b["cpu"], cpu)
+
+    # interleaved rounds: each round runs every chaints configuration and the odeint peer,
+    # so that a burst of load on the shared machine hits all of them alike
+    n_odeint = 0 if ARGS.skip_peers else (1 if ARGS.quick else 2)
+    for rnd in range(max(ARGS.repeats, n_odeint)):
+        for name, opts in configs:
+            if rnd >= ARGS.repeats:
+                continue
+            tr = _timed_chaints(case, X0, opts)
+            s = tr.solver
+            keep(name, s["wall_time"], s["cpu_time"], lambda: row(
+                name, s["wall_time"], s["cpu_time"], s["steps"], s["function_evals"],
+                s["jacobian_evals"], tr.t_fall, accuracy(ref, tr.time, tr.position[:, -1], tr.t_fall)))
+        if rnd < n_odeint:
+            r = peers.run_odeint(case, X0, ARGS.t_end)
+            keep(ODEINT, r.wall, r.cpu, lambda: row(ODEINT, r.wall, r.cpu, r.steps, r.n_f, r.n_jac,
+                                                    r.t_fall, accuracy(ref, r.frame_t, r.tip, r.t_fall)))
+            print(f"  round {rnd + 1}: odeint {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}", flush=True)
+        print(f"  round {rnd + 1} (best so far): " + ", ".join(
+            f"{k} {v['wall']:.3f} s" for k, v in best.items() if k.startswith("chaints")), flush=True)
+    if not ARGS.skip_peers and not ARGS.quick:
+        print("  scipy solve_ivp BDF ...", flush=True)
+        r = peers.run_solve_ivp(case, X0, ARGS.t_end)
+        keep(SOLVE_IVP, r.wall, r.cpu, lambda: row(SOLVE_IVP, r.wall, r.cpu, r.steps, r.n_f, r.n_jac,
+                                                   r.t_fall, accuracy(ref, r.frame_t, r.tip, r.t_fall)))
+        print(f"    {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}", flush=True)
+    rows = list(best.values())
     print_main_table(rows, HEADLINE)
     print()
+    head = best[HEADLINE]
     for r in rows:
         if r["solver"].startswith("scipy"):
             for c in rows:
                 if c["solver"].startswith("chaints"):
-                    print(f"speed-up of '{c['solver']}' over '{r['solver']}': "
-                          f"{r['wall'] / c['wall']:.1f}x")
-    head = next(r for r in rows if r["solver"] == HEADLINE)
+                    print(f"speed-up of '{c['solver']}' over '{r['solver']}': wall "
+                          f"{r['wall'] / c['wall']:.1f}x, CPU {r['cpu'] / c['cpu']:.1f}x")
+    st = best[STOCK_NAME]
+    print(f"what the shipped defaults buy over PETSc's stock BDF2 settings: wall {st['wall'] / head['wall']:.1f}x, "
+          f"CPU {st['cpu'] / head['cpu']:.1f}x, steps {st['steps']} -> {head['steps']}, "
+          f"tip error {st['tip_err']:.1e} -> {head['tip_err']:.1e} m")
     for r in rows:
         if r["solver"].startswith("scipy"):
             target = 10 if "odeint" in r["solver"] else 50
-            sp = r["wall"] / head["wall"]
+            sp, spc = r["wall"] / head["wall"], r["cpu"] / head["cpu"]
             acc_ok = head["tip_err"] <= r["tip_err"] and head["dt_fall"] <= r["dt_fall"]
-            print(f"TARGET >= {target}x over {r['solver'].split(',')[0]}: {sp:.1f}x, "
-                  f"accuracy same or better: {acc_ok} -> {'MET' if sp >= target and acc_ok else 'NOT MET'}")
+            print(f"TARGET >= {target}x over {r['solver'].split(',')[0]}: wall {sp:.1f}x, CPU {spc:.1f}x, "
+                  f"accuracy same or better: {acc_ok} -> "
+                  f"{'MET' if min(sp, spc) >= target and acc_ok else 'NOT MET'}")
     print(f"t_fall agreement of every solver with the reference: max |dt_fall| / t_fall = "
           f"{max(r['dt_fall'] for r in rows) / ref.t_fall:.2e} (limit 1e-3)")
+    for r in rows:
+        if r is not head:
+            d = abs(r["t_fall"] - head["t_fall"]) / head["t_fall"]
+            print(f"  t_fall of '{r['solver']}' vs shipped chaints: relative difference {d:.1e}"
+                  f"{'  <-- MORE THAN 0.1 %' if d > 1e-3 else ''}")
     return ref
 
 
@@ -220,15 +244,14 @@ def scaling(case):
     for ne in nes:
         c = case.model_copy(update={"n_elements": ne})
         X0, _ = solve_equilibrium(c)
-        a = run_chaints(c, X0, RECOMMENDED, patched=True, repeats=ARGS.repeats)
-        b = run_chaints(c, X0, "", repeats=1 if ne == 400 else ARGS.repeats)
+        a = run_chaints(c, X0, "", repeats=ARGS.repeats)
+        b = run_chaints(c, X0, STOCK, repeats=1 if ne == 400 else ARGS.repeats)
         res[ne] = (a, b)
         if ne == nes[-1]:
-            order = {o: run_chaints(c, X0, RECOMMENDED + " -pc_factor_mat_ordering_type " + o,
-                                    patched=True, repeats=ARGS.repeats)
+            order = {o: run_chaints(c, X0, f"-pc_factor_mat_ordering_type {o}", repeats=ARGS.repeats)
                      for o in ("natural", "rcm", "nd")}
     print()
-    print("Per-step cost against NE: A = recommended options + code levers, B = shipped defaults")
+    print("Per-step cost against NE: A = shipped defaults, B = PETSc's stock BDF2 settings")
     print(f"| {'NE':>4} | {'A steps':>7} | {'A wall s':>8} | {'A ms/step':>9} | {'A vs NE=100':>11} | "
           f"{'B steps':>7} | {'B ms/step':>9} | {'B vs NE=100':>11} | {'t_fall s (A)':>12} |")
     print("|------|---------|----------|-----------|-------------|---------|-----------|"
@@ -257,11 +280,11 @@ EVENTS = ["TSStep", "SNESSolve", "TSFunctionEval", "TSJacobianEval", "MatLUFacto
           "SNESLineSearch", "VecAXPY", "VecMAXPY", "VecNorm", "TSInterpolate"]
 
 
-def profile(case, X0, opts=RECOMMENDED, patched=True, label=HEADLINE):
+def profile(case, X0, opts="", label="shipped defaults"):
     """PETSc event times and a cProfile of the Python callbacks of one T2 run."""
     PETSc.Log.begin()
     snap0 = {e: PETSc.Log.Event(e).getPerfInfo() for e in EVENTS}
-    tr = run_chaints(case, X0, opts, patched)
+    tr = run_chaints(case, X0, opts)
     snap1 = {e: PETSc.Log.Event(e).getPerfInfo() for e in EVENTS}
     W = tr.solver["wall_time"]
     d = {e: (snap1[e]["time"] - snap0[e]["time"], snap1[e]["count"] - snap0[e]["count"]) for e in EVENTS}
@@ -288,10 +311,9 @@ def profile(case, X0, opts=RECOMMENDED, patched=True, label=HEADLINE):
           f"extrema; events; setup) {100 * glue / W:.1f}%")
     pr = cProfile.Profile()
     with petsc_options(opts):
-        with (levers.all_levers() if patched else _null()):
-            pr.enable()
-            integrate(case, X0)
-            pr.disable()
+        pr.enable()
+        integrate(case, X0)
+        pr.disable()
     st = pstats.Stats(pr)
     tot = sum(v[2] for v in st.stats.values())
     print("cProfile own time by function (inflated by profiling), top 10:")
@@ -300,18 +322,10 @@ def profile(case, X0, opts=RECOMMENDED, patched=True, label=HEADLINE):
         print(f"  {100 * tt / tot:5.1f}%  {nc:6d} calls  {Path(fname).name}:{line}({func})")
 
 
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+_ROW = re.compile(r"^(.*?)\s+(ok|failed)\s+(\S+)\s+([0-9.]+|-)\s+rank (\d+)")
 
 
-_ROW = re.compile(r"\s(ok|failed)\s+(\S+)\s+([0-9.]+|-)\s+rank (\d+)")
-
-
-def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = ""):
+def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", control: float | None = None):
     """Sweep on 1 and 2 MPI ranks: wall times, parallel efficiency, per-rank busy time.
 
     Needs ``chaints sweep`` (chaints/sweep.py) and the study file; when either
@@ -329,32 +343,81 @@ def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = ""):
     label = f"options '{opts}'" if opts else "shipped defaults"
     print(f"Sweep {study.name} ({label}) on 1 and 2 MPI ranks")
     walls = {}
+    busy_all = {}
+    falls: dict[str, float] = {}
     for n in (1, 2):
         out = Path(f"/tmp/chaints_bench_sweep_{n}")
         shutil.rmtree(out, ignore_errors=True)
         cmd = [str(mpiexec), "-n", str(n), str(exe), "sweep", str(study), "-o", str(out),
                "--restart", "--no-progress", *opts.split()]
+        load = os.getloadavg()[0]
         w0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
         walls[n] = time.perf_counter() - w0
         busy: dict[int, float] = {}
+        fall: dict[str, float] = {}
         count: dict[int, int] = {}
         status = {"ok": 0, "failed": 0}
         for line in p.stdout.splitlines():
             m = _ROW.search(line)
             if m:
-                status[m.group(1)] += 1
-                r = int(m.group(4))
-                busy[r] = busy.get(r, 0.0) + (float(m.group(3)) if m.group(3) != "-" else 0.0)
+                status[m.group(2)] += 1
+                fall[m.group(1).strip()] = float(m.group(3)) if m.group(3) != "nan" else math.nan
+                r = int(m.group(5))
+                busy[r] = busy.get(r, 0.0) + (float(m.group(4)) if m.group(4) != "-" else 0.0)
                 count[r] = count.get(r, 0) + 1
-        print(f"  {n} rank(s): wall {walls[n]:.1f} s (mpiexec to exit), exit {p.returncode}, "
+        busy_all[n] = busy
+        print(f"  {n} rank(s): load average before {load:.1f}; wall {walls[n]:.1f} s (mpiexec to exit), exit {p.returncode}, "
               f"cases ok {status['ok']} failed {status['failed']}; busy time per rank: "
               + ", ".join(f"rank {r}: {busy[r]:.1f} s ({count[r]} cases)" for r in sorted(busy)))
         if p.returncode not in (0, 1):
             print("  stderr:", p.stderr.strip()[-500:])
+        if n == 1:
+            falls = fall
     eff = walls[1] / (2 * walls[2])
     print(f"  parallel efficiency on 2 ranks = wall(1) / (2 wall(2)) = {eff:.2f} (target >= 0.9)")
-    return eff
+    if control:
+        print(f"  bound from the core-sharing control: 1 / slowdown = {1 / control:.2f} "
+              f"(what two independent processes reach on this machine now)")
+    b1, b2 = sum(busy_all[1].values()), busy_all[2]
+    if b1 and b2:
+        print(f"  decomposition: load balance mean/max busy on 2 ranks = "
+              f"{np.mean(list(b2.values())) / max(b2.values()):.2f}; per-case slowdown from sharing "
+              f"the cores = busy(2 ranks, summed) / busy(1 rank) = {sum(b2.values()) / b1:.2f}; "
+              f"outside cases (start-up, imports, dataset) on 1 rank: {walls[1] - b1:.1f} s")
+    return walls, falls
+
+
+def core_sharing_control(n_runs: int = 2):
+    """Control for the sweep: the same T2 case as 1 process, then as 2 concurrent processes.
+
+    If two independent processes already slow each other down, no scheduler
+    can reach a wall-clock efficiency of 0.9 on this machine at this moment.
+    """
+    exe = ROOT / ".venv" / "bin" / "chaints"
+    out = Path("/tmp/chaints_bench_ctrl")
+    out.mkdir(exist_ok=True)
+
+    def launch(k):
+        return subprocess.Popen([str(exe), "run", str(T2), "-o", str(out / f"t2_{k}.h5"), "--json"],
+                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+
+    def wall_of(p):
+        import json
+        txt = p.communicate()[0]
+        return json.loads(txt.strip().splitlines()[-1])["solver"]["wall_time"]
+
+    alone = min(wall_of(launch(0)) for _ in range(n_runs))
+    pair = []
+    for _ in range(n_runs):
+        ps = [launch(1), launch(2)]
+        pair.append(max(wall_of(p) for p in ps))
+    together = min(pair)
+    print()
+    print(f"core-sharing control (T2, shipped defaults, load average {os.getloadavg()[0]:.1f}): "
+          f"1 process {alone:.2f} s, 2 concurrent processes {together:.2f} s each -> "
+          f"slowdown {together / alone:.2f} (1.00 = two free cores)")
+    return together / alone
 
 
 def main(argv=None):
@@ -374,14 +437,12 @@ def main(argv=None):
     X0, _ = solve_equilibrium(case)
     main_comparison(case, X0)
     if not ARGS.skip_profile:
-        profile(case, X0, "", False, "shipped defaults")
-        profile(case, X0, RECOMMENDED, False, "recommended options, shipped code")
         profile(case, X0)
     if not ARGS.skip_scaling:
         scaling(case)
     if not ARGS.skip_sweep:
-        sweep_scaling()
-        sweep_scaling(opts=RECOMMENDED)
+        ctrl = core_sharing_control()
+        sweep_scaling(control=ctrl)
 
 
 ARGS = None

@@ -88,12 +88,12 @@ class Case(BaseModel):
     """One simulation: MODEL.md's parameters (Table 2) and the solver settings.
 
     Solver defaults were chosen by measurement on T2 (benchmarks/README.md):
-    BDF of order 5 (PETSc's default is 2) with step-controller safety 0.4, a
+    BDF of order 5 (PETSc's default is 2) with step-controller safety 0.3, a
     1 us first step after events and a direct LU in natural ordering
     (``chaints.problem.SOLVER_DEFAULTS``, ``BDF_DEFAULTS``). At rtol 1e-6,
-    atol 1e-8 the frames match a tight run (rtol 1e-10) to 4e-8 m in tip
-    position and 2e-9 s in t_fall (the limit is 0.1 %), better than LSODA at
-    the same tolerances, in a third of BDF2's steps. BDF5 is not A-stable:
+    atol 1e-8 the frames of T2, T4 and T5 match a tight run (rtol 1e-10) to
+    2e-8 m in tip position and 1e-9 s in t_fall (the limit is 0.1 %), better
+    than LSODA at the same tolerances, in half of BDF2's steps. BDF5 is not A-stable:
     for a chain without dissipation (k_d = c_d = 0) it must resolve the axial
     vibrations; ``petsc: {ts_bdf_order: 2}`` damps them instead.
     """

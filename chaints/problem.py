@@ -231,10 +231,12 @@ SOLVER_DEFAULTS = {
     "ts_event_dt_min": 1e-9,
 }
 BDF_DEFAULTS = {
-    # Order 5 with safety 0.4: 1242 steps instead of BDF2's 3580 on T2, and the
-    # frames match a tight run to 4e-8 m instead of 4e-5 m at the same rtol.
+    # Order 5 with safety 0.3: about 1200 steps on T2, T4, T5 instead of BDF2's
+    # 2761, and frames within 2e-8 m of a tight run instead of 4e-5 m at the same
+    # rtol (safety 0.4 saved 20 % of the steps but erred up to 1.8e-7 m after the
+    # speed-peak event; 0.35 up to 2.6e-7 m).
     "ts_bdf_order": 5,
-    "ts_adapt_safety": 0.4,
+    "ts_adapt_safety": 0.3,
     # A 1 us first step after an event keeps BDF5's history consistent there.
     "ts_event_post_event_step": 1e-6,
 }
