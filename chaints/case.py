@@ -70,6 +70,8 @@ UNITS: dict[str, tuple[str, str]] = {
     "c_air": ("kg m-1", "quadratic air drag coefficient"),
     "g": ("m s-2", "gravitational acceleration"),
     "opening": ("m", "opening d_o between O and P"),
+    "reference_elements": ("1", "NE for which the per-element parameters are given"),
+    "omega_ref": ("rad s-1", "reference rate of the rotational dashpot"),
     "t_end": ("s", "end time"),
     "stop_after_fall": ("s", "time simulated after t_fall"),
     "fps": ("s-1", "output frame rate"),
@@ -117,6 +119,7 @@ class Case(BaseModel):
     c_air: float = Field(0.0, ge=0)
     g: float = Field(9.81, gt=0)
     opening: float = Field(0.045, gt=0)
+    reference_elements: int | None = Field(None, ge=1)
 
     t_end: float = Field(0.7, gt=0)
     stop_after_fall: float | None = Field(None, ge=0)
@@ -133,23 +136,48 @@ class Case(BaseModel):
         if not self.opening < self.length:
             raise ValueError(f"opening: value {self.opening!r} is not allowed: "
                              f"must be in (0, length) = (0, {self.length!r}) m")
-        l0 = self.length / self.n_elements
+        ref = self.reference_elements or self.n_elements
+        l0 = self.length / ref
         if not self.gap < l0:
             raise ValueError(f"gap: value {self.gap!r} is not allowed: must be in "
-                             f"[0, l0) = [0, {l0:.6g}) m with l0 = length / n_elements")
+                             f"[0, l0) = [0, {l0:.6g}) m with l0 = length / "
+                             + ("reference_elements" if self.reference_elements else "n_elements"))
         return self
 
     def model_params(self) -> dict[str, Any]:
-        """MODEL.md's parameters with ``k_contact`` resolved."""
+        """The per-element parameters the kernels use, MODEL.md's keys plus ``omega_ref``.
+
+        With ``reference_elements`` = N_ref the given values are those of a chain
+        of N_ref elements, and for NE elements (s = NE / N_ref) they are scaled so
+        that the continuum chain stays the same: axial stiffness k l0 (k_c,
+        k_contact times s), play per length gap / l0 (gap / s), bending
+        stiffness c_c l0 (c_c times s), the dashpots' force at a given strain
+        rate and moment at a given curvature rate (v_ref and omega_ref / s, as
+        element rates scale with l0), drag per length (c_air / s). This makes
+        NE a discretisation parameter: the metrics converge as NE grows.
+        Without it (the default) the values are per element, as in Table 2.
+        """
         out = {k: getattr(self, k) for k in MODEL_KEYS}
         if out["k_contact"] is None:
             out["k_contact"] = self.k_c
+        out["omega_ref"] = 1.0
+        if self.reference_elements is not None:
+            s = self.n_elements / self.reference_elements
+            for key in ("k_c", "k_contact", "c_c"):
+                out[key] *= s
+            for key in ("gap", "v_ref", "omega_ref", "c_air"):
+                out[key] /= s
         return out
 
     def resolved(self) -> dict[str, Any]:
-        """Every key with its value in force (``k_contact`` resolved)."""
+        """Every key with the value given or defaulted (``k_contact`` resolved).
+
+        ``Case(**case.resolved())`` is the same case; the values the kernels
+        use are :meth:`model_params`.
+        """
         out = self.model_dump()
-        out.update(self.model_params())
+        if out["k_contact"] is None:
+            out["k_contact"] = self.k_c
         return out
 
     @property

@@ -48,8 +48,13 @@ def _attr(value: Any) -> Any:
 
 def write(path: str | Path, *, params: Mapping[str, Any], arrays: Mapping[str, np.ndarray],
           metrics: Mapping[str, float], solver: Mapping[str, Any], status: str, reason: str,
-          extra_attrs: Mapping[str, Any] | None = None) -> Path:
-    """Write one case file; ``arrays`` maps dataset names of the layout to arrays."""
+          extra_attrs: Mapping[str, Any] | None = None,
+          effective: Mapping[str, Any] | None = None) -> Path:
+    """Write one case file; ``arrays`` maps dataset names of the layout to arrays.
+
+    ``params`` (the case as given) go to ``/``'s attributes, ``effective`` (the
+    per-element values the kernels used, ``Case.model_params()``) to ``/model``'s.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -69,6 +74,8 @@ def write(path: str | Path, *, params: Mapping[str, Any], arrays: Mapping[str, n
                 units, long_name = _DATASETS[name]
                 ds.attrs["units"] = units
                 ds.attrs["long_name"] = long_name
+            if effective:
+                h5.create_group("model").attrs.update({k: _attr(v) for k, v in effective.items()})
             h5.create_group("solver").attrs.update({k: _attr(v) for k, v in solver.items()})
             mg = h5.create_group("metrics")
             for name, value in metrics.items():

@@ -44,7 +44,7 @@ def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
     p[P_CAIR] = params["c_air"]
     p[P_G] = params["g"]
     p[P_STIFF] = 1.0 if params["axial_law"] == "stiffening" else 0.0
-    p[P_OMREF] = 1.0
+    p[P_OMREF] = params.get("omega_ref", 1.0)
     return p
 
 

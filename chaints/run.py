@@ -77,5 +77,6 @@ def run_case(case: Case, output: str | Path | None = None,
     if output is not None:
         attrs = {"chaints_version": __version__, **(extra_attrs or {})}
         path = casefile.write(output, params=case.resolved(), arrays=arrays, metrics=values,
-                              solver=solver, status=status, reason=reason, extra_attrs=attrs)
+                              solver=solver, status=status, reason=reason, extra_attrs=attrs,
+                              effective=case.model_params())
     return CaseResult(status=status, reason=reason, metrics=values, solver=solver, path=path)

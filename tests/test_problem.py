@@ -163,3 +163,29 @@ def test_case_petsc_mapping_reaches_the_ts():
     from petsc4py import PETSc
     assert not PETSc.Options().hasName("ts_bdf_order")   # removed after the run
     assert res.solver["steps"] != run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0)).solver["steps"]
+
+
+def test_fall_ratio_converges_in_ne_with_reference_scaling():
+    """With the per-element parameters rescaled from NE = 100 (continuum chain fixed), the fall
+    ratio converges: measured 0.89913, 0.89638, 0.89573 for NE = 50, 100, 200 (about 4x per
+    doubling); without the scaling each NE is another chain (0.906, 0.896, 0.888)."""
+    f = {ne: run_case(Case(n_elements=ne, reference_elements=100, t_end=0.6,
+                           stop_after_fall=0.0)).metrics["fall_ratio"] for ne in (50, 100, 200)}
+    assert abs(f[200] - f[100]) < 0.4 * abs(f[100] - f[50])
+    assert abs(f[200] - f[100]) < 1e-3
+    assert f[100] == pytest.approx(0.8964, abs=5e-4)   # at NE = 100 the scaling is the identity
+
+
+def test_reference_scaling_keeps_the_continuum_chain():
+    base = Case(n_elements=100).model_params()
+    assert Case(n_elements=100, reference_elements=100).model_params() == base
+    fine = Case(n_elements=400, reference_elements=100).model_params()
+    assert fine["k_c"] == 4 * base["k_c"] and fine["k_contact"] == 4 * base["k_contact"]
+    assert fine["c_c"] == 4 * base["c_c"]
+    assert fine["gap"] == base["gap"] / 4 and fine["v_ref"] == base["v_ref"] / 4
+    assert fine["omega_ref"] == 0.25 and base["omega_ref"] == 1.0
+    assert fine["k_d"] == base["k_d"] and fine["c_d"] == base["c_d"]
+    # the given values stay the case's own: it can be rebuilt from resolved()
+    c = Case(n_elements=400, reference_elements=100)
+    again = Case(**c.resolved())
+    assert again.resolved() == c.resolved() and again.model_params() == c.model_params()
