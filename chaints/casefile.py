@@ -111,10 +111,10 @@ def read_summary(path: str | Path) -> dict[str, Any]:
 
 
 def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Datasets of the layout by name (all when ``names`` is None)."""
+    """Datasets of the layout by name (all when ``names`` is None); names absent from the
+    file (a failed case has no trajectories) are left out."""
     with h5py.File(path, "r") as h5:
-        wanted = names or [n for n in _DATASETS if n in h5]
-        return {n: h5[n][()] for n in wanted}
+        return {n: h5[n][()] for n in (names or _DATASETS) if n in h5}
 
 
 def _plain(value: Any) -> Any:

@@ -92,23 +92,12 @@ def _valid_summary(path: Path, want_json: str) -> dict | None:
     return s if s["attrs"].get("case_json") == want_json else None
 
 
-def _read(path: Path, names: list[str]) -> dict[str, np.ndarray]:
-    from . import casefile
-
-    out = {}
-    for name in names:
-        try:
-            out.update(casefile.read_arrays(path, [name]))
-        except KeyError:
-            pass
-    return out
-
-
 def build(study: Study, *, history: str, petsc_options: list[str] | None = None,
           path: str | Path | None = None) -> Path:
     """Write the study's dataset from its case files; returns its path."""
     import xarray as xr
 
+    from . import casefile
     from .metrics import METRICS
 
     out = Path(path) if path is not None else dataset_path(study)
@@ -124,7 +113,7 @@ def build(study: Study, *, history: str, petsc_options: list[str] | None = None,
         s = _valid_summary(study.output / sc.filename, case_json(sc.case))
         summaries[sc.index] = s
         if s is not None:
-            t = _read(study.output / sc.filename, ["time"]).get("time")
+            t = casefile.read_arrays(study.output / sc.filename, ["time"]).get("time")
             if t is not None and t.size:
                 times = np.union1d(times, np.round(t, TIME_DECIMALS))
 
@@ -211,6 +200,8 @@ def _append_series(tmp: str, study: Study, flat: dict, summaries: dict, times: n
     """Add ``tip_y`` and ``support_tension`` case by case (one trajectory in memory at a time)."""
     import netCDF4
 
+    from . import casefile
+
     with netCDF4.Dataset(tmp, "a") as nc:
         dims = (*study.dims, "time")
         chunks = [1] * len(study.dims) + [max(1, len(times))]
@@ -223,7 +214,8 @@ def _append_series(tmp: str, study: Study, flat: dict, summaries: dict, times: n
         for sc in study.cases:
             if summaries[sc.index] is None or not len(times):
                 continue
-            arr = _read(study.output / sc.filename, ["time", "tip/position", "support/force"])
+            arr = casefile.read_arrays(study.output / sc.filename,
+                                       ["time", "tip/position", "support/force"])
             if "time" not in arr or not arr["time"].size:
                 continue
             pos = np.searchsorted(times, np.round(arr["time"], TIME_DECIMALS))

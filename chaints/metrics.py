@@ -38,11 +38,19 @@ METRICS: dict[str, tuple[str, str]] = {
 }
 
 
+def undefined() -> dict[str, float]:
+    """Every metric NaN: the record of a case that produced no trajectory."""
+    return {k: math.nan for k in METRICS}
+
+
+def _energies(case: Case, X: np.ndarray, V: np.ndarray) -> dict[str, np.ndarray]:
+    return model.energies(X, V, model.pack(case.model_params()),
+                          model.lumped_masses(case.mass, case.n_elements))
+
+
 def frame_energies(case: Case, traj: Trajectory) -> dict[str, np.ndarray]:
     """Kinetic, gravity, axial, bending energy and dissipated work at the frames."""
-    p = model.pack(case.model_params())
-    m = model.lumped_masses(case.mass, case.n_elements)
-    out = model.energies(traj.position, traj.velocity, p, m)
+    out = _energies(case, traj.position, traj.velocity)
     out["dissipated"] = traj.dissipated
     return out
 
@@ -79,10 +87,7 @@ def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict
     pot = potential(energy)
     total = pot + energy["kinetic"]
     if fell:
-        Xf, Vf = traj.state_at_fall
-        p = model.pack(case.model_params())
-        m = model.lumped_masses(case.mass, case.n_elements)
-        released = float(pot[0] - potential(model.energies(Xf, Vf, p, m)))
+        released = float(pot[0] - potential(_energies(case, *traj.state_at_fall)))
         w_fall = traj.dissipated_at_fall
     else:
         released = float(np.max(pot[0] - pot))

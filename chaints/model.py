@@ -24,9 +24,6 @@ import numpy as np
  P_CAIR, P_G, P_STIFF, P_OMREF) = range(15)
 N_PARAMS = 15
 
-LAWS = ("linear", "stiffening")
-
-
 def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
     """Parameter vector of the kernels from a mapping of MODEL.md's keys."""
     p = np.zeros(N_PARAMS)

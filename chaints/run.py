@@ -6,7 +6,6 @@ with a reason a user can act on, and the case file records it too.
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from dataclasses import dataclass
@@ -32,21 +31,17 @@ class CaseResult:
     path: Path | None = None
 
 
-def _nan_metrics() -> dict[str, float]:
-    return {k: math.nan for k in metrics.METRICS}
-
-
 def run_case(case: Case, output: str | Path | None = None,
              extra_attrs: dict[str, Any] | None = None) -> CaseResult:
     """Solve ``case``; write its HDF5 file to ``output`` when given.
 
     PETSc options must already be in the options database
-    (:func:`chaints.petsc.init`); they apply to the TS, its SNES, KSP and PC.
+    (:func:`chaints.options.init`); they apply to the TS, its SNES, KSP and PC.
     """
     wall0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
     solver: dict[str, Any] = {}
-    values = _nan_metrics()
+    values = metrics.undefined()
     try:
         X0, eq = solve_equilibrium(case)
         solver["equilibrium_residual"] = eq["full"]["residual"]

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .case import InputError
+from .cli import EXIT_FAILED, EXIT_INPUT, EXIT_OK
 from .study import Study, StudyCase, by_cost, case_json, load_study, parse_slice
 
 # casefile, metrics and run import petsc4py.PETSc, which initialises PETSc (and MPI,
@@ -47,7 +48,6 @@ from .study import Study, StudyCase, by_cost, case_json, load_study, parse_slice
 
 TAG = 77
 POLL = 0.01          # seconds between the coordinator's probes
-EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 
 
 # ------------------------------------------------------------ case files
@@ -105,7 +105,7 @@ def _clean_stale(study: Study, cases: list[StudyCase]) -> None:
 def run_one(study: Study, sc: StudyCase, petsc_args: list[str], rank: int) -> dict[str, Any]:
     """Run one case into its file; a small record of the outcome for rank 0."""
     from . import casefile
-    from .metrics import METRICS
+    from .metrics import undefined
     from .run import run_case
 
     path = case_path(study, sc)
@@ -119,7 +119,7 @@ def run_one(study: Study, sc: StudyCase, petsc_args: list[str], rank: int) -> di
         reason = f"{type(err).__name__}: {err}"
         try:
             casefile.write(path, params=sc.case.resolved(), arrays={},
-                           metrics={k: math.nan for k in METRICS},
+                           metrics=undefined(),
                            solver={"wall_time": time.perf_counter() - t0}, status=status,
                            reason=reason, extra_attrs=case_attrs(study, sc, petsc_args))
         except Exception:

@@ -115,9 +115,7 @@ def load_case(path: str | Path) -> CaseData:
         raise InputError(f"{path}: is a sweep dataset; this figure needs case files (.h5)")
     try:
         summary = casefile.read_summary(path)
-        with h5py.File(path, "r") as h5:
-            names = [n for n in _CASE_ARRAYS if n in h5]
-        arrays = casefile.read_arrays(path, names)
+        arrays = casefile.read_arrays(path, list(_CASE_ARRAYS))
     except (OSError, KeyError) as err:
         raise InputError(f"{path}: cannot read case file: {err}") from None
     if "time" not in arrays or "nodes/position" not in arrays:

@@ -20,7 +20,6 @@ that point is left out of the right panel).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
