@@ -1,6 +1,6 @@
-"""Peer baselines for issue 4: the chain of MODEL.md as a careful researcher's scipy script.
+"""Peer baselines: the chain of docs/model.md as a careful researcher's scipy script.
 
-An independent implementation of MODEL.md's forces in plain vectorised numpy
+An independent implementation of the model's forces (docs/model.md) in plain vectorised numpy
 (no numba, nothing imported from ``chaints.model``), solved by
 
 * ``scipy.integrate.solve_ivp(method="BDF")`` with ``jac_sparsity`` (finite
@@ -35,9 +35,9 @@ import numpy as np
 from scipy.integrate import odeint, solve_ivp
 from scipy.sparse import coo_matrix
 
-
 # --------------------------------------------------------------------------
-# Forces (MODEL.md: axial eqs. 8-16, bending eqs. 9, 17-22, gravity, air drag)
+# Forces (docs/model.md: axial eqs. 8-16, bending eqs. 9, 17-22, gravity, air drag)
+
 
 class NumpyChain:
     """Right-hand side of the free chain (node 0 pinned at O) in vectorised numpy."""
@@ -137,10 +137,10 @@ class NumpyChain:
         """Structural nonzeros of d(rhs)/dy: v-rows couple with nodes i-2..i+2."""
         ne = self.ne
         rows, cols = [], []
-        for i in range(ne):                      # node i+1 in 1..NE
+        for i in range(ne):  # node i+1 in 1..NE
             for c in (0, 1):
                 rows.append(4 * i + c)
-                cols.append(4 * i + 2 + c)       # dx/dt = v
+                cols.append(4 * i + 2 + c)  # dx/dt = v
             for j in range(max(0, i - 2), min(ne, i + 3)):
                 for r in (2, 3):
                     for c in range(4):
@@ -158,6 +158,7 @@ class NumpyChain:
 # --------------------------------------------------------------------------
 # Runs
 
+
 @dataclass
 class PeerResult:
     name: str
@@ -167,9 +168,9 @@ class PeerResult:
     n_jac: int
     t_fall: float
     frame_t: np.ndarray
-    tip: np.ndarray                 # (F, 2) tip position at frame_t
+    tip: np.ndarray  # (F, 2) tip position at frame_t
     extra: dict = field(default_factory=dict)
-    cpu: float = math.nan           # process CPU time of the solve
+    cpu: float = math.nan  # process CPU time of the solve
 
 
 def frame_times(case, t_end):
@@ -184,19 +185,39 @@ def run_solve_ivp(case, X0, t_end) -> PeerResult:
 
     def ev(t, y):
         return y[-1] if y[-3] < depth else -1.0
+
     ev.direction = 1.0
 
     tf = frame_times(case, t_end)
     w0, c0 = time.perf_counter(), time.process_time()
-    sol = solve_ivp(ch.rhs, (0.0, t_end), y0, method="BDF", rtol=case.rtol, atol=case.atol,
-                    jac_sparsity=ch.sparsity(), dense_output=True, events=ev, first_step=1e-6)
+    sol = solve_ivp(
+        ch.rhs,
+        (0.0, t_end),
+        y0,
+        method="BDF",
+        rtol=case.rtol,
+        atol=case.atol,
+        jac_sparsity=ch.sparsity(),
+        dense_output=True,
+        events=ev,
+        first_step=1e-6,
+    )
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     t_fall = float(sol.t_events[0][0]) if len(sol.t_events[0]) else math.nan
     tf = tf[tf <= sol.t[-1]]
     tip = sol.sol(tf).T.reshape(-1, ch.ne, 4)[:, -1, :2]
-    return PeerResult("scipy solve_ivp BDF", wall, sol.t.size - 1,
-                      sol.nfev, sol.njev, t_fall, tf, tip,
-                      {"status": sol.status, "message": sol.message, "nlu": sol.nlu}, cpu)
+    return PeerResult(
+        "scipy solve_ivp BDF",
+        wall,
+        sol.t.size - 1,
+        sol.nfev,
+        sol.njev,
+        t_fall,
+        tf,
+        tip,
+        {"status": sol.status, "message": sol.message, "nlu": sol.nlu},
+        cpu,
+    )
 
 
 def run_odeint(case, X0, t_end, sample_rate=20000.0) -> PeerResult:
@@ -207,15 +228,38 @@ def run_odeint(case, X0, t_end, sample_rate=20000.0) -> PeerResult:
     tf = frame_times(case, t_end)
     ts = np.linspace(0.0, tf[-1], (tf.size - 1) * k + 1)
     w0, c0 = time.perf_counter(), time.process_time()
-    Y, info = odeint(ch.rhs_odeint, y0, ts, ml=ml, mu=mu, rtol=case.rtol, atol=case.atol,
-                     full_output=True, h0=1e-6, mxstep=500000)
+    Y, info = odeint(
+        ch.rhs_odeint,
+        y0,
+        ts,
+        ml=ml,
+        mu=mu,
+        rtol=case.rtol,
+        atol=case.atol,
+        full_output=True,
+        h0=1e-6,
+        mxstep=500000,
+    )
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     S = Y.reshape(-1, ch.ne, 4)
     t_fall = _odeint_fall(ch, ts, S, -0.01 * case.length)
-    return PeerResult("scipy odeint LSODA", wall, int(info["nst"][-1]), int(info["nfe"][-1]),
-                      int(info["nje"][-1]), t_fall, ts[::k], S[::k, -1, :2],
-                      {"message": info["message"], "ml": ml, "mu": mu,
-                       "methods": np.unique(info["mused"]).tolist()}, cpu)
+    return PeerResult(
+        "scipy odeint LSODA",
+        wall,
+        int(info["nst"][-1]),
+        int(info["nfe"][-1]),
+        int(info["nje"][-1]),
+        t_fall,
+        ts[::k],
+        S[::k, -1, :2],
+        {
+            "message": info["message"],
+            "ml": ml,
+            "mu": mu,
+            "methods": np.unique(info["mused"]).tolist(),
+        },
+        cpu,
+    )
 
 
 def _odeint_fall(ch, ts, S, depth):
@@ -234,8 +278,12 @@ def _odeint_fall(ch, ts, S, depth):
     p0, p1, m0, m1 = vy[i], vy[i + 1], ay[0] * h, ay[1] * h
 
     def herm(s):
-        return ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
-                + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)
+        return (
+            (2 * s**3 - 3 * s**2 + 1) * p0
+            + (s**3 - 2 * s**2 + s) * m0
+            + (-2 * s**3 + 3 * s**2) * p1
+            + (s**3 - s**2) * m1
+        )
 
     a, b = 0.0, 1.0
     for _ in range(60):

@@ -44,11 +44,10 @@ from chaints.options import init  # noqa: E402
 init([])
 from petsc4py import PETSc  # noqa: E402
 
+from benchmarks import peers  # noqa: E402
 from chaints.case import load_case  # noqa: E402
 from chaints.equilibrium import solve_equilibrium  # noqa: E402
 from chaints.problem import integrate  # noqa: E402
-
-from benchmarks import peers  # noqa: E402
 
 T2 = ROOT / "studies" / "paper_T2.yaml"
 
@@ -56,8 +55,10 @@ T2 = ROOT / "studies" / "paper_T2.yaml"
 # TSBDF order 2, TSAdapt basic safety 0.9, KSP GMRES, PC ILU(0) (the default PC of a
 # sequential AIJ matrix), whose default ordering is natural. The event options
 # (-ts_event_post_event_step, -ts_event_dt_min) are left at chaints' values.
-STOCK = ("-ts_bdf_order 2 -ts_adapt_safety 0.9 -ksp_type gmres -pc_type ilu "
-         "-pc_factor_mat_ordering_type natural")
+STOCK = (
+    "-ts_bdf_order 2 -ts_adapt_safety 0.9 -ksp_type gmres -pc_type ilu "
+    "-pc_factor_mat_ordering_type natural"
+)
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 TIGHT_OPTS = "-ts_bdf_order 4 -ksp_type preonly -pc_type lu -snes_linesearch_type bt"
 HEADLINE = "chaints (shipped defaults)"
@@ -68,6 +69,7 @@ SOLVE_IVP = "scipy solve_ivp BDF, jac_sparsity"
 
 # --------------------------------------------------------------------------
 # PETSc options for one run
+
 
 def _parse(opts: str) -> list[tuple[str, str]]:
     toks, out, i = opts.split(), [], 0
@@ -115,6 +117,7 @@ def run_chaints(case, X0, opts: str = "", repeats: int = 1):
 # --------------------------------------------------------------------------
 # Accuracy
 
+
 def accuracy(ref, t, tip, t_fall):
     """(max tip-position error over frames t <= t_fall_ref, |dt_fall|) against ``ref``."""
     n = min(len(t), len(ref.time))
@@ -127,28 +130,44 @@ def accuracy(ref, t, tip, t_fall):
 
 def row(name, wall, cpu, steps, nf, nj, t_fall, acc):
     err, dtf = acc
-    return {"solver": name, "wall": wall, "cpu": cpu, "steps": steps, "F": nf, "J": nj,
-            "t_fall": t_fall, "tip_err": err, "dt_fall": dtf}
+    return {
+        "solver": name,
+        "wall": wall,
+        "cpu": cpu,
+        "steps": steps,
+        "F": nf,
+        "J": nj,
+        "t_fall": t_fall,
+        "tip_err": err,
+        "dt_fall": dtf,
+    }
 
 
 def print_main_table(rows, base_name):
     print()
-    print(f"T2 (NE = 100), t_end = {ARGS.t_end} s, rtol 1e-6, atol 1e-8 for all; "
-          f"ratios = time / time of '{base_name}'")
-    hdr = (f"| {'solver':<44} | {'wall s':>7} | {'ratio':>6} | {'CPU s':>7} | {'ratio':>6} | "
-           f"{'steps':>5} | {'F evals':>7} | {'J evals':>7} | {'t_fall s':>10} | {'dt_fall s':>9} | "
-           f"{'max tip err m':>13} |")
+    print(
+        f"T2 (NE = 100), t_end = {ARGS.t_end} s, rtol 1e-6, atol 1e-8 for all; "
+        f"ratios = time / time of '{base_name}'"
+    )
+    hdr = (
+        f"| {'solver':<44} | {'wall s':>7} | {'ratio':>6} | {'CPU s':>7} | {'ratio':>6} | "
+        f"{'steps':>5} | {'F evals':>7} | {'J evals':>7} | {'t_fall s':>10} | {'dt_fall s':>9} | "
+        f"{'max tip err m':>13} |"
+    )
     print(hdr)
     print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
     base = next(r for r in rows if r["solver"] == base_name)
     for r in rows:
-        print(f"| {r['solver']:<44} | {r['wall']:7.3f} | {r['wall'] / base['wall']:6.1f} | "
-              f"{r['cpu']:7.3f} | {r['cpu'] / base['cpu']:6.1f} | {r['steps']:5d} | {r['F']:7d} | "
-              f"{r['J']:7d} | {r['t_fall']:10.7f} | {r['dt_fall']:9.2e} | {r['tip_err']:13.2e} |")
+        print(
+            f"| {r['solver']:<44} | {r['wall']:7.3f} | {r['wall'] / base['wall']:6.1f} | "
+            f"{r['cpu']:7.3f} | {r['cpu'] / base['cpu']:6.1f} | {r['steps']:5d} | {r['F']:7d} | "
+            f"{r['J']:7d} | {r['t_fall']:10.7f} | {r['dt_fall']:9.2e} | {r['tip_err']:13.2e} |"
+        )
 
 
 # --------------------------------------------------------------------------
 # Sections
+
 
 def _timed_chaints(case, X0, opts):
     c0 = time.process_time()
@@ -167,17 +186,18 @@ def main_comparison(case, X0):
     tight = case.model_copy(update=TIGHT)
     w0 = time.perf_counter()
     ref = run_chaints(tight, X0, TIGHT_OPTS)
-    print(f"reference: chaints BDF4 rtol 1e-10 atol 1e-12, LU, bt line search: t_fall = {ref.t_fall:.9f} s, "
-          f"{ref.solver['steps']} steps, {time.perf_counter() - w0:.1f} s", flush=True)
+    print(
+        f"reference: chaints BDF4 rtol 1e-10 atol 1e-12, LU, bt line search: t_fall = "
+        f"{ref.t_fall:.9f} s, "
+        f"{ref.solver['steps']} steps, {time.perf_counter() - w0:.1f} s",
+        flush=True,
+    )
 
     configs = [(HEADLINE, ""), (STOCK_NAME, STOCK)]
     best: dict[str, dict] = {}
 
-    def keep(name, wall, cpu, make_row):
-        b = best.get(name)
-        if b is None:
-            best[name] = make_row()
-            b = best[name]
+    def keep(name, wall, cpu, first_row):
+        b = best.setdefault(name, first_row)
         b["wall"] = min(b["wall"], wall)
         b["cpu"] = min(b["cpu"], cpu)
 
@@ -190,21 +210,67 @@ def main_comparison(case, X0):
                 continue
             tr = _timed_chaints(case, X0, opts)
             s = tr.solver
-            keep(name, s["wall_time"], s["cpu_time"], lambda: row(
-                name, s["wall_time"], s["cpu_time"], s["steps"], s["function_evals"],
-                s["jacobian_evals"], tr.t_fall, accuracy(ref, tr.time, tr.position[:, -1], tr.t_fall)))
+            keep(
+                name,
+                s["wall_time"],
+                s["cpu_time"],
+                row(
+                    name,
+                    s["wall_time"],
+                    s["cpu_time"],
+                    s["steps"],
+                    s["function_evals"],
+                    s["jacobian_evals"],
+                    tr.t_fall,
+                    accuracy(ref, tr.time, tr.position[:, -1], tr.t_fall),
+                ),
+            )
         if rnd < n_odeint:
             r = peers.run_odeint(case, X0, ARGS.t_end)
-            keep(ODEINT, r.wall, r.cpu, lambda: row(ODEINT, r.wall, r.cpu, r.steps, r.n_f, r.n_jac,
-                                                    r.t_fall, accuracy(ref, r.frame_t, r.tip, r.t_fall)))
-            print(f"  round {rnd + 1}: odeint {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}", flush=True)
-        print(f"  round {rnd + 1} (best so far): " + ", ".join(
-            f"{k} {v['wall']:.3f} s" for k, v in best.items() if k.startswith("chaints")), flush=True)
+            keep(
+                ODEINT,
+                r.wall,
+                r.cpu,
+                row(
+                    ODEINT,
+                    r.wall,
+                    r.cpu,
+                    r.steps,
+                    r.n_f,
+                    r.n_jac,
+                    r.t_fall,
+                    accuracy(ref, r.frame_t, r.tip, r.t_fall),
+                ),
+            )
+            print(
+                f"  round {rnd + 1}: odeint {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}",
+                flush=True,
+            )
+        print(
+            f"  round {rnd + 1} (best so far): "
+            + ", ".join(
+                f"{k} {v['wall']:.3f} s" for k, v in best.items() if k.startswith("chaints")
+            ),
+            flush=True,
+        )
     if not ARGS.skip_peers and not ARGS.quick:
         print("  scipy solve_ivp BDF ...", flush=True)
         r = peers.run_solve_ivp(case, X0, ARGS.t_end)
-        keep(SOLVE_IVP, r.wall, r.cpu, lambda: row(SOLVE_IVP, r.wall, r.cpu, r.steps, r.n_f, r.n_jac,
-                                                   r.t_fall, accuracy(ref, r.frame_t, r.tip, r.t_fall)))
+        keep(
+            SOLVE_IVP,
+            r.wall,
+            r.cpu,
+            row(
+                SOLVE_IVP,
+                r.wall,
+                r.cpu,
+                r.steps,
+                r.n_f,
+                r.n_jac,
+                r.t_fall,
+                accuracy(ref, r.frame_t, r.tip, r.t_fall),
+            ),
+        )
         print(f"    {r.wall:.2f} s, t_fall {r.t_fall:.7f}, {r.extra}", flush=True)
     rows = list(best.values())
     print_main_table(rows, HEADLINE)
@@ -214,27 +280,39 @@ def main_comparison(case, X0):
         if r["solver"].startswith("scipy"):
             for c in rows:
                 if c["solver"].startswith("chaints"):
-                    print(f"speed-up of '{c['solver']}' over '{r['solver']}': wall "
-                          f"{r['wall'] / c['wall']:.1f}x, CPU {r['cpu'] / c['cpu']:.1f}x")
+                    print(
+                        f"speed-up of '{c['solver']}' over '{r['solver']}': wall "
+                        f"{r['wall'] / c['wall']:.1f}x, CPU {r['cpu'] / c['cpu']:.1f}x"
+                    )
     st = best[STOCK_NAME]
-    print(f"what the shipped defaults buy over PETSc's stock BDF2 settings: wall {st['wall'] / head['wall']:.1f}x, "
-          f"CPU {st['cpu'] / head['cpu']:.1f}x, steps {st['steps']} -> {head['steps']}, "
-          f"tip error {st['tip_err']:.1e} -> {head['tip_err']:.1e} m")
+    print(
+        f"what the shipped defaults buy over PETSc's stock BDF2 settings: wall "
+        f"{st['wall'] / head['wall']:.1f}x, "
+        f"CPU {st['cpu'] / head['cpu']:.1f}x, steps {st['steps']} -> {head['steps']}, "
+        f"tip error {st['tip_err']:.1e} -> {head['tip_err']:.1e} m"
+    )
     for r in rows:
         if r["solver"].startswith("scipy"):
             target = 10 if "odeint" in r["solver"] else 50
             sp, spc = r["wall"] / head["wall"], r["cpu"] / head["cpu"]
             acc_ok = head["tip_err"] <= r["tip_err"] and head["dt_fall"] <= r["dt_fall"]
-            print(f"TARGET >= {target}x over {r['solver'].split(',')[0]}: wall {sp:.1f}x, CPU {spc:.1f}x, "
-                  f"accuracy same or better: {acc_ok} -> "
-                  f"{'MET' if min(sp, spc) >= target and acc_ok else 'NOT MET'}")
-    print(f"t_fall agreement of every solver with the reference: max |dt_fall| / t_fall = "
-          f"{max(r['dt_fall'] for r in rows) / ref.t_fall:.2e} (limit 1e-3)")
+            print(
+                f"TARGET >= {target}x over {r['solver'].split(',')[0]}: wall {sp:.1f}x, CPU "
+                f"{spc:.1f}x, "
+                f"accuracy same or better: {acc_ok} -> "
+                f"{'MET' if min(sp, spc) >= target and acc_ok else 'NOT MET'}"
+            )
+    print(
+        f"t_fall agreement of every solver with the reference: max |dt_fall| / t_fall = "
+        f"{max(r['dt_fall'] for r in rows) / ref.t_fall:.2e} (limit 1e-3)"
+    )
     for r in rows:
         if r is not head:
             d = abs(r["t_fall"] - head["t_fall"]) / head["t_fall"]
-            print(f"  t_fall of '{r['solver']}' vs shipped chaints: relative difference {d:.1e}"
-                  f"{'  <-- MORE THAN 0.1 %' if d > 1e-3 else ''}")
+            print(
+                f"  t_fall of '{r['solver']}' vs shipped chaints: relative difference {d:.1e}"
+                f"{'  <-- MORE THAN 0.1 %' if d > 1e-3 else ''}"
+            )
     return ref
 
 
@@ -248,36 +326,72 @@ def scaling(case):
         b = run_chaints(c, X0, STOCK, repeats=1 if ne == 400 else ARGS.repeats)
         res[ne] = (a, b)
         if ne == nes[-1]:
-            order = {o: run_chaints(c, X0, f"-pc_factor_mat_ordering_type {o}", repeats=ARGS.repeats)
-                     for o in ("natural", "rcm", "nd")}
+            order = {
+                o: run_chaints(c, X0, f"-pc_factor_mat_ordering_type {o}", repeats=ARGS.repeats)
+                for o in ("natural", "rcm", "nd")
+            }
     print()
     print("Per-step cost against NE: A = shipped defaults, B = PETSc's stock BDF2 settings")
-    print(f"| {'NE':>4} | {'A steps':>7} | {'A wall s':>8} | {'A ms/step':>9} | {'A vs NE=100':>11} | "
-          f"{'B steps':>7} | {'B ms/step':>9} | {'B vs NE=100':>11} | {'t_fall s (A)':>12} |")
-    print("|------|---------|----------|-----------|-------------|---------|-----------|"
-          "-------------|--------------|")
+    print(
+        f"| {'NE':>4} | {'A steps':>7} | {'A wall s':>8} | {'A ms/step':>9} | "
+        f"{'A vs NE=100':>11} | "
+        f"{'B steps':>7} | {'B ms/step':>9} | {'B vs NE=100':>11} | {'t_fall s (A)':>12} |"
+    )
+    print(
+        "|------|---------|----------|-----------|-------------|---------|-----------|"
+        "-------------|--------------|"
+    )
     per = {}
     for ne in nes:
         a, b = res[ne]
-        per[ne] = (a.solver["wall_time"] / a.solver["steps"], b.solver["wall_time"] / b.solver["steps"])
+        per[ne] = (
+            a.solver["wall_time"] / a.solver["steps"],
+            b.solver["wall_time"] / b.solver["steps"],
+        )
     for ne in nes:
         a, b = res[ne]
         pa, pb = per[ne]
-        print(f"| {ne:4d} | {a.solver['steps']:7d} | {a.solver['wall_time']:8.3f} | {1e3 * pa:9.3f} | "
-              f"{pa / per[100][0]:11.2f} | {b.solver['steps']:7d} | {1e3 * pb:9.3f} | "
-              f"{pb / per[100][1]:11.2f} | {a.t_fall:12.7f} |")
+        print(
+            f"| {ne:4d} | {a.solver['steps']:7d} | {a.solver['wall_time']:8.3f} | "
+            f"{1e3 * pa:9.3f} | "
+            f"{pa / per[100][0]:11.2f} | {b.solver['steps']:7d} | {1e3 * pb:9.3f} | "
+            f"{pb / per[100][1]:11.2f} | {a.t_fall:12.7f} |"
+        )
     top = nes[-1]
     if 400 in per:
         q = per[400][0] / per[100][0]
-        print(f"TARGET per-step(400) / per-step(100) <= 4.5: {q:.2f} -> {'MET' if q <= 4.5 else 'NOT MET'}")
-    print(f"LU ordering at NE = {top} (A): " + ", ".join(
-        f"{o}: {1e3 * t.solver['wall_time'] / t.solver['steps']:.3f} ms/step" for o, t in order.items()))
+        print(
+            f"TARGET per-step(400) / per-step(100) <= 4.5: {q:.2f} -> "
+            f"{'MET' if q <= 4.5 else 'NOT MET'}"
+        )
+    print(
+        f"LU ordering at NE = {top} (A): "
+        + ", ".join(
+            f"{o}: {1e3 * t.solver['wall_time'] / t.solver['steps']:.3f} ms/step"
+            for o, t in order.items()
+        )
+    )
     return per
 
 
-EVENTS = ["TSStep", "SNESSolve", "TSFunctionEval", "TSJacobianEval", "MatLUFactorSym",
-          "MatLUFactorNum", "MatSolve", "KSPSolve", "PCSetUp", "PCApply", "MatSetVCOO",
-          "SNESLineSearch", "VecAXPY", "VecMAXPY", "VecNorm", "TSInterpolate"]
+EVENTS = [
+    "TSStep",
+    "SNESSolve",
+    "TSFunctionEval",
+    "TSJacobianEval",
+    "MatLUFactorSym",
+    "MatLUFactorNum",
+    "MatSolve",
+    "KSPSolve",
+    "PCSetUp",
+    "PCApply",
+    "MatSetVCOO",
+    "SNESLineSearch",
+    "VecAXPY",
+    "VecMAXPY",
+    "VecNorm",
+    "TSInterpolate",
+]
 
 
 def profile(case, X0, opts="", label="shipped defaults"):
@@ -287,10 +401,15 @@ def profile(case, X0, opts="", label="shipped defaults"):
     tr = run_chaints(case, X0, opts)
     snap1 = {e: PETSc.Log.Event(e).getPerfInfo() for e in EVENTS}
     W = tr.solver["wall_time"]
-    d = {e: (snap1[e]["time"] - snap0[e]["time"], snap1[e]["count"] - snap0[e]["count"]) for e in EVENTS}
+    d = {
+        e: (snap1[e]["time"] - snap0[e]["time"], snap1[e]["count"] - snap0[e]["count"])
+        for e in EVENTS
+    }
     print()
-    print(f"Profile of one T2 run ({label}): wall {W:.3f} s, {tr.solver['steps']} steps, "
-          f"{tr.solver['snes_iterations']} Newton iterations")
+    print(
+        f"Profile of one T2 run ({label}): wall {W:.3f} s, {tr.solver['steps']} steps, "
+        f"{tr.solver['snes_iterations']} Newton iterations"
+    )
     print(f"| {'PETSc event':<16} | {'count':>6} | {'time s':>7} | {'share':>6} |")
     print("|------------------|--------|---------|--------|")
     for e in EVENTS:
@@ -304,11 +423,13 @@ def profile(case, X0, opts="", label="shipped defaults"):
     step = d["TSStep"][0]
     rest = step - fact - solve - res - jac
     glue = W - step
-    print(f"shares of the wall: factorisation {100 * fact / W:.1f}%, triangular solves "
-          f"{100 * solve / W:.1f}%, Jacobian fill (IJacobian: kernel + COO insert + callback) "
-          f"{100 * jac / W:.1f}%, residual (IFunction) {100 * res / W:.1f}%, other TS/SNES work "
-          f"inside steps {100 * rest / W:.1f}%, outside steps (monitor: frames, energy ledger, "
-          f"extrema; events; setup) {100 * glue / W:.1f}%")
+    print(
+        f"shares of the wall: factorisation {100 * fact / W:.1f}%, triangular solves "
+        f"{100 * solve / W:.1f}%, Jacobian fill (IJacobian: kernel + COO insert + callback) "
+        f"{100 * jac / W:.1f}%, residual (IFunction) {100 * res / W:.1f}%, other TS/SNES work "
+        f"inside steps {100 * rest / W:.1f}%, outside steps (monitor: frames, energy ledger, "
+        f"extrema; events; setup) {100 * glue / W:.1f}%"
+    )
     pr = cProfile.Profile()
     with petsc_options(opts):
         pr.enable()
@@ -318,14 +439,16 @@ def profile(case, X0, opts="", label="shipped defaults"):
     tot = sum(v[2] for v in st.stats.values())
     print("cProfile own time by function (inflated by profiling), top 10:")
     items = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:10]
-    for (fname, line, func), (cc, nc, tt, ct, _) in items:
+    for (fname, line, func), (_cc, nc, tt, _ct, _) in items:
         print(f"  {100 * tt / tot:5.1f}%  {nc:6d} calls  {Path(fname).name}:{line}({func})")
 
 
 _ROW = re.compile(r"^(.*?)\s+(ok|failed)\s+(\S+)\s+([0-9.]+|-)\s+rank (\d+)")
 
 
-def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", control: float | None = None):
+def sweep_scaling(
+    study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", control: float | None = None
+):
     """Sweep on 1 and 2 MPI ranks: wall times, parallel efficiency, per-rank busy time.
 
     Needs ``chaints sweep`` (chaints/sweep.py) and the study file; when either
@@ -337,8 +460,10 @@ def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", contr
     mpiexec = ROOT / ".venv" / "bin" / "mpiexec"
     ok = subprocess.run([str(exe), "sweep", "--help"], capture_output=True).returncode == 0
     if not ok or not study.exists():
-        print(f"sweep scaling: NOT MEASURED (chaints sweep available: {ok}, {study.name} exists: "
-              f"{study.exists()})")
+        print(
+            f"sweep scaling: NOT MEASURED (chaints sweep available: {ok}, {study.name} exists: "
+            f"{study.exists()})"
+        )
         return
     label = f"options '{opts}'" if opts else "shipped defaults"
     print(f"Sweep {study.name} ({label}) on 1 and 2 MPI ranks")
@@ -348,8 +473,19 @@ def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", contr
     for n in (1, 2):
         out = Path(f"/tmp/chaints_bench_sweep_{n}")
         shutil.rmtree(out, ignore_errors=True)
-        cmd = [str(mpiexec), "-n", str(n), str(exe), "sweep", str(study), "-o", str(out),
-               "--restart", "--no-progress", *opts.split()]
+        cmd = [
+            str(mpiexec),
+            "-n",
+            str(n),
+            str(exe),
+            "sweep",
+            str(study),
+            "-o",
+            str(out),
+            "--restart",
+            "--no-progress",
+            *opts.split(),
+        ]
         load = os.getloadavg()[0]
         w0 = time.perf_counter()
         p = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
@@ -367,9 +503,12 @@ def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", contr
                 busy[r] = busy.get(r, 0.0) + (float(m.group(4)) if m.group(4) != "-" else 0.0)
                 count[r] = count.get(r, 0) + 1
         busy_all[n] = busy
-        print(f"  {n} rank(s): load average before {load:.1f}; wall {walls[n]:.1f} s (mpiexec to exit), exit {p.returncode}, "
-              f"cases ok {status['ok']} failed {status['failed']}; busy time per rank: "
-              + ", ".join(f"rank {r}: {busy[r]:.1f} s ({count[r]} cases)" for r in sorted(busy)))
+        print(
+            f"  {n} rank(s): load average before {load:.1f}; wall {walls[n]:.1f} s (mpiexec "
+            f"to exit), exit {p.returncode}, "
+            f"cases ok {status['ok']} failed {status['failed']}; busy time per rank: "
+            + ", ".join(f"rank {r}: {busy[r]:.1f} s ({count[r]} cases)" for r in sorted(busy))
+        )
         if p.returncode not in (0, 1):
             print("  stderr:", p.stderr.strip()[-500:])
         if n == 1:
@@ -377,14 +516,18 @@ def sweep_scaling(study=ROOT / "studies" / "n_sweep.yaml", opts: str = "", contr
     eff = walls[1] / (2 * walls[2])
     print(f"  parallel efficiency on 2 ranks = wall(1) / (2 wall(2)) = {eff:.2f} (target >= 0.9)")
     if control:
-        print(f"  bound from the core-sharing control: 1 / slowdown = {1 / control:.2f} "
-              f"(what two independent processes reach on this machine now)")
+        print(
+            f"  bound from the core-sharing control: 1 / slowdown = {1 / control:.2f} "
+            f"(what two independent processes reach on this machine now)"
+        )
     b1, b2 = sum(busy_all[1].values()), busy_all[2]
     if b1 and b2:
-        print(f"  decomposition: load balance mean/max busy on 2 ranks = "
-              f"{np.mean(list(b2.values())) / max(b2.values()):.2f}; per-case slowdown from sharing "
-              f"the cores = busy(2 ranks, summed) / busy(1 rank) = {sum(b2.values()) / b1:.2f}; "
-              f"outside cases (start-up, imports, dataset) on 1 rank: {walls[1] - b1:.1f} s")
+        print(
+            f"  decomposition: load balance mean/max busy on 2 ranks = "
+            f"{np.mean(list(b2.values())) / max(b2.values()):.2f}; per-case slowdown from sharing "
+            f"the cores = busy(2 ranks, summed) / busy(1 rank) = {sum(b2.values()) / b1:.2f}; "
+            f"outside cases (start-up, imports, dataset) on 1 rank: {walls[1] - b1:.1f} s"
+        )
     return walls, falls
 
 
@@ -399,11 +542,16 @@ def core_sharing_control(n_runs: int = 2):
     out.mkdir(exist_ok=True)
 
     def launch(k):
-        return subprocess.Popen([str(exe), "run", str(T2), "-o", str(out / f"t2_{k}.h5"), "--json"],
-                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        return subprocess.Popen(
+            [str(exe), "run", str(T2), "-o", str(out / f"t2_{k}.h5"), "--json"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
 
     def wall_of(p):
         import json
+
         txt = p.communicate()[0]
         return json.loads(txt.strip().splitlines()[-1])["solver"]["wall_time"]
 
@@ -414,15 +562,19 @@ def core_sharing_control(n_runs: int = 2):
         pair.append(max(wall_of(p) for p in ps))
     together = min(pair)
     print()
-    print(f"core-sharing control (T2, shipped defaults, load average {os.getloadavg()[0]:.1f}): "
-          f"1 process {alone:.2f} s, 2 concurrent processes {together:.2f} s each -> "
-          f"slowdown {together / alone:.2f} (1.00 = two free cores)")
+    print(
+        f"core-sharing control (T2, shipped defaults, load average {os.getloadavg()[0]:.1f}): "
+        f"1 process {alone:.2f} s, 2 concurrent processes {together:.2f} s each -> "
+        f"slowdown {together / alone:.2f} (1.00 = two free cores)"
+    )
     return together / alone
 
 
 def main(argv=None):
     global ARGS
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true", help="no solve_ivp, NE <= 200, 1 repeat")
     ap.add_argument("--skip-peers", action="store_true", help="chaints only")
     ap.add_argument("--skip-scaling", action="store_true")

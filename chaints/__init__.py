@@ -1,3 +1,46 @@
-"""chaints: the free-falling U-folded chain of Markou et al. (2023) on PETSc TS."""
+"""chaints: the free-falling U-folded chain of Markou et al. (2023) on PETSc TS.
+
+The public API, for scripts and notebooks (the model: docs/model.md)::
+
+    import chaints
+    case = chaints.load_case("studies/paper_T2.yaml")        # or chaints.Case(opening=0.087)
+    result = chaints.run_case(case, "t2.h5")                  # metrics, status, reason
+    study = chaints.load_study("studies/smoke.yaml")
+    sweep = chaints.run_study(study)                          # collective over MPI.COMM_WORLD
+
+``Case``, ``load_case`` and ``load_study`` need no PETSc; ``run_case`` and
+``run_study`` import the PETSc layer on first use (start PETSc with options
+first with :func:`chaints.options.init` if you need start-up options).
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
 
 __version__ = "0.1.0"
+
+from .case import Case, load_case  # noqa: E402
+from .errors import InputError  # noqa: E402
+from .study import load_study  # noqa: E402
+
+#: names served from the PETSc layer, imported when first used
+_LAZY = {"run_case": ".run", "CaseResult": ".run", "run_study": ".sweep", "SweepResult": ".sweep"}
+
+__all__ = [
+    "Case",
+    "CaseResult",
+    "InputError",
+    "SweepResult",
+    "__version__",
+    "load_case",
+    "load_study",
+    "run_case",
+    "run_study",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,93 +1,27 @@
-"""The case schema: MODEL.md's parameters and the solver keys, with defaults, units and checks.
+"""The case schema: the model's parameters and the solver keys, with defaults and checks.
 
 A case file is a flat YAML mapping of these keys; omitted keys take the
-defaults below (paper Table 2 where it gives a value, MODEL.md's choice
-otherwise). Every error names the key, the value and what is allowed.
+defaults below (paper Table 2 where it gives a value, our choice otherwise:
+docs/model.md, "Parameters"). Units are in :data:`chaints.quantities.PARAMETERS`.
+Every error names the key, the value and what is allowed.
 """
 
 from __future__ import annotations
 
 import math
-import re
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-
-class InputError(ValueError):
-    """A bad case or study file: the message is one line a user can act on."""
-
-
-class _Loader(yaml.SafeLoader):
-    """YAML 1.1 reads ``1e-3`` as a string; scientists write floats that way."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)?
-                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                    |[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."),
-)
-
-
-def read_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; a missing file or a syntax error is an :class:`InputError`."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except OSError as err:
-        raise InputError(f"{path}: cannot read: {err.strerror}") from None
-    try:
-        return yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as err:
-        where = getattr(err, "problem_mark", None)
-        at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise InputError(f"{path}: YAML syntax error{at}: {problem}") from None
-
-
-# Units and long names of every key (CF-style, reused by the outputs).
-UNITS: dict[str, tuple[str, str]] = {
-    "length": ("m", "chain length L"),
-    "mass": ("kg", "chain mass M"),
-    "n_elements": ("1", "number of elements NE"),
-    "k_c": ("N m-1", "axial stiffness in tension K_so"),
-    "k_contact": ("N m-1", "axial stiffness in contact K_sc"),
-    "axial_law": ("", "axial spring law"),
-    "gap": ("m", "gap (play) per element d_max"),
-    "c1": ("1", "sharpness of the smooth gap indicator c1"),
-    "k_d": ("N", "axial dashpot coefficient k_d"),
-    "v_ref": ("m s-1", "reference elongation rate"),
-    "c_c": ("N m rad-1", "bending stiffness c_c"),
-    "c_d": ("N m", "rotational dashpot coefficient c_d"),
-    "n": ("1", "dissipation exponent n (0 Coulomb, 1 viscous)"),
-    "eps": ("1", "regularisation of the power-law dashpots"),
-    "c_air": ("kg m-1", "quadratic air drag coefficient"),
-    "g": ("m s-2", "gravitational acceleration"),
-    "opening": ("m", "opening d_o between O and P"),
-    "reference_elements": ("1", "NE for which the per-element parameters are given"),
-    "omega_ref": ("rad s-1", "reference rate of the rotational dashpot"),
-    "t_end": ("s", "end time"),
-    "stop_after_fall": ("s", "time simulated after t_fall"),
-    "fps": ("s-1", "output frame rate"),
-    "ts_type": ("", "PETSc TS type"),
-    "rtol": ("1", "relative tolerance of the time integrator"),
-    "atol": ("1", "absolute tolerance of the time integrator"),
-    "max_steps": ("1", "maximum number of time steps"),
-    "max_wall": ("s", "maximum wall time of the run"),
-}
-
-MODEL_KEYS = ("length", "mass", "n_elements", "k_c", "k_contact", "axial_law", "gap", "c1",
-              "k_d", "v_ref", "c_c", "c_d", "n", "eps", "c_air", "g", "opening")
+from .errors import InputError
+from .quantities import MODEL_KEYS
+from .yamlfile import read_yaml
 
 
 class Case(BaseModel):
-    """One simulation: MODEL.md's parameters (Table 2) and the solver settings.
+    """One simulation: the model's parameters (paper Table 2, docs/model.md), solver settings.
 
     Solver defaults were chosen by measurement on T2 (benchmarks/README.md):
     BDF of order 5 (PETSc's default is 2) with step-controller safety 0.3, a
@@ -132,20 +66,24 @@ class Case(BaseModel):
     petsc: dict[str, str | int | float | bool] = Field(default_factory=dict)
 
     @model_validator(mode="after")
-    def _geometry(self) -> "Case":
+    def _geometry(self) -> Case:
         if not self.opening < self.length:
-            raise ValueError(f"opening: value {self.opening!r} is not allowed: "
-                             f"must be in (0, length) = (0, {self.length!r}) m")
+            raise ValueError(
+                f"opening: value {self.opening!r} is not allowed: "
+                f"must be in (0, length) = (0, {self.length!r}) m"
+            )
         ref = self.reference_elements or self.n_elements
         l0 = self.length / ref
         if not self.gap < l0:
-            raise ValueError(f"gap: value {self.gap!r} is not allowed: must be in "
-                             f"[0, l0) = [0, {l0:.6g}) m with l0 = length / "
-                             + ("reference_elements" if self.reference_elements else "n_elements"))
+            raise ValueError(
+                f"gap: value {self.gap!r} is not allowed: must be in "
+                f"[0, l0) = [0, {l0:.6g}) m with l0 = length / "
+                + ("reference_elements" if self.reference_elements else "n_elements")
+            )
         return self
 
     def model_params(self) -> dict[str, Any]:
-        """The per-element parameters the kernels use, MODEL.md's keys plus ``omega_ref``.
+        """The per-element parameters the kernels use, the model's keys plus ``omega_ref``.
 
         With ``reference_elements`` = N_ref the given values are those of a chain
         of N_ref elements, and for NE elements (s = NE / N_ref) they are scaled so
@@ -180,6 +118,10 @@ class Case(BaseModel):
             out["k_contact"] = self.k_c
         return out
 
+    def replace(self, **changes: Any) -> Case:
+        """This case with ``changes`` applied, validated like a case file (errors: InputError)."""
+        return make_case({**self.model_dump(), **changes}, source="Case.replace")
+
     @property
     def free_fall_time(self) -> float:
         """t_ff = sqrt(2 L / g)."""
@@ -193,13 +135,18 @@ def _describe(err: Mapping[str, Any]) -> str:
     value = err.get("input")
     ctx = err.get("ctx") or {}
     if kind == "extra_forbidden":
-        return (f"key '{loc}': unknown key (value {value!r}); allowed keys: "
-                + ", ".join(Case.model_fields))
+        return f"key '{loc}': unknown key (value {value!r}); allowed keys: " + ", ".join(
+            Case.model_fields
+        )
     if kind == "value_error":
         # our own validators already say key, value and the rule
         return str(ctx.get("error", err["msg"]))
-    bounds = {"greater_than": "> {gt}", "greater_than_equal": ">= {ge}",
-              "less_than": "< {lt}", "less_than_equal": "<= {le}"}
+    bounds = {
+        "greater_than": "> {gt}",
+        "greater_than_equal": ">= {ge}",
+        "less_than": "< {lt}",
+        "less_than_equal": "<= {le}",
+    }
     if kind in bounds:
         allowed = "must be " + bounds[kind].format(**ctx)
     elif kind == "literal_error":
@@ -212,7 +159,9 @@ def _describe(err: Mapping[str, Any]) -> str:
 def make_case(values: Mapping[str, Any], source: str = "case") -> Case:
     """Validate a mapping into a :class:`Case`; errors become one-line :class:`InputError`."""
     if not isinstance(values, Mapping):
-        raise InputError(f"{source}: expected a mapping of keys to values, got {type(values).__name__}")
+        raise InputError(
+            f"{source}: expected a mapping of keys to values, got {type(values).__name__}"
+        )
     try:
         return Case(**values)
     except ValidationError as err:
@@ -225,5 +174,7 @@ def load_case(path: str | Path, overrides: Mapping[str, Any] | None = None) -> C
     if values is None:
         values = {}
     if not isinstance(values, Mapping):
-        raise InputError(f"{path}: expected a mapping of keys to values, got {type(values).__name__}")
+        raise InputError(
+            f"{path}: expected a mapping of keys to values, got {type(values).__name__}"
+        )
     return make_case({**values, **(overrides or {})}, source=str(path))

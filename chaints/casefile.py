@@ -9,20 +9,20 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import h5py
 import numpy as np
 
-from .case import UNITS
-from .metrics import METRICS
+from .atomicfile import atomic_path
+from .quantities import METRICS, PARAMETERS
 
 LAYOUT_VERSION = 1
 
-_DATASETS = {
+#: dataset path -> (units, long_name)
+DATASETS = {
     "time": ("s", "time since release"),
     "nodes/position": ("m", "node positions (frame, node, [x, y])"),
     "nodes/velocity": ("m s-1", "node velocities (frame, node, [x, y])"),
@@ -38,55 +38,56 @@ _DATASETS = {
 }
 
 
-def _attr(value: Any) -> Any:
+def encode_attr(value: Any) -> Any:
+    """A value as an HDF5/netCDF attribute: None -> "none", bool -> 0/1, containers -> JSON."""
     if value is None:
         return "none"
+    if isinstance(value, bool):
+        return int(value)
     if isinstance(value, (dict, list, tuple)):
-        return json.dumps(value)
+        return json.dumps(value, sort_keys=True)
     return value
 
 
-def write(path: str | Path, *, params: Mapping[str, Any], arrays: Mapping[str, np.ndarray],
-          metrics: Mapping[str, float], solver: Mapping[str, Any], status: str, reason: str,
-          extra_attrs: Mapping[str, Any] | None = None,
-          effective: Mapping[str, Any] | None = None) -> Path:
+def write(
+    path: str | Path,
+    *,
+    params: Mapping[str, Any],
+    arrays: Mapping[str, np.ndarray],
+    metrics: Mapping[str, float],
+    solver: Mapping[str, Any],
+    status: str,
+    reason: str,
+    extra_attrs: Mapping[str, Any] | None = None,
+    effective: Mapping[str, Any] | None = None,
+) -> Path:
     """Write one case file; ``arrays`` maps dataset names of the layout to arrays.
 
     ``params`` (the case as given) go to ``/``'s attributes, ``effective`` (the
     per-element values the kernels used, ``Case.model_params()``) to ``/model``'s.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as h5:
-            h5.attrs["layout_version"] = LAYOUT_VERSION
-            for key, value in params.items():
-                h5.attrs[key] = _attr(value)
-            for key, value in (extra_attrs or {}).items():
-                h5.attrs[key] = _attr(value)
-            h5.attrs["status"] = status
-            h5.attrs["reason"] = reason
-            for name, data in arrays.items():
-                ds = h5.create_dataset(name, data=np.asarray(data, dtype=float),
-                                       compression="gzip" if np.size(data) > 4096 else None)
-                units, long_name = _DATASETS[name]
-                ds.attrs["units"] = units
-                ds.attrs["long_name"] = long_name
-            if effective:
-                h5.create_group("model").attrs.update({k: _attr(v) for k, v in effective.items()})
-            h5.create_group("solver").attrs.update({k: _attr(v) for k, v in solver.items()})
-            mg = h5.create_group("metrics")
-            for name, value in metrics.items():
-                mg.attrs[name] = float(value)
-            mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
-            h5.attrs["complete"] = 1
-        os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide results from a shared project folder
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        h5.attrs["layout_version"] = LAYOUT_VERSION
+        for key, value in {**params, **(extra_attrs or {})}.items():
+            h5.attrs[key] = encode_attr(value)
+        h5.attrs["status"] = status
+        h5.attrs["reason"] = reason
+        for name, data in arrays.items():
+            ds = h5.create_dataset(
+                name,
+                data=np.asarray(data, dtype=float),
+                compression="gzip" if np.size(data) > 4096 else None,
+            )
+            ds.attrs["units"], ds.attrs["long_name"] = DATASETS[name]
+        if effective:
+            h5.create_group("model").attrs.update({k: encode_attr(v) for k, v in effective.items()})
+        h5.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
+        mg = h5.create_group("metrics")
+        for name, value in metrics.items():
+            mg.attrs[name] = float(value)
+        mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
+        h5.attrs["complete"] = 1
     return path
 
 
@@ -105,19 +106,25 @@ def read_summary(path: str | Path) -> dict[str, Any]:
         attrs = {k: _plain(v) for k, v in h5.attrs.items()}
         metrics = {k: float(v) for k, v in h5["metrics"].attrs.items() if k != "units"}
         solver = {k: _plain(v) for k, v in h5["solver"].attrs.items()}
-    return {"params": {k: attrs[k] for k in UNITS if k in attrs},
-            "status": attrs.get("status", "unknown"), "reason": attrs.get("reason", ""),
-            "metrics": metrics, "solver": solver, "attrs": attrs}
+    return {
+        "params": {k: attrs[k] for k in PARAMETERS if k in attrs},
+        "status": attrs.get("status", "unknown"),
+        "reason": attrs.get("reason", ""),
+        "metrics": metrics,
+        "solver": solver,
+        "attrs": attrs,
+    }
 
 
 def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
     """Datasets of the layout by name (all when ``names`` is None); names absent from the
     file (a failed case has no trajectories) are left out."""
     with h5py.File(path, "r") as h5:
-        return {n: h5[n][()] for n in (names or _DATASETS) if n in h5}
+        return {n: h5[n][()] for n in (names or DATASETS) if n in h5}
 
 
 def _plain(value: Any) -> Any:
+    """The inverse of :func:`encode_attr` for scalars (JSON strings stay strings)."""
     if isinstance(value, bytes):
         value = value.decode()
     if isinstance(value, np.generic):

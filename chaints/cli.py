@@ -1,7 +1,10 @@
 """The ``chaints`` command: argument parsing and exit codes only.
 
-Exit status: 0 success, 1 a simulation failed (reason printed), 2 bad input.
-Single-dash options (``-ts_type arkimex``) go to PETSc's options database.
+Exit status (:mod:`chaints.errors`): 0 success, 1 a simulation failed (reason
+printed), 2 bad input. Single-dash options (``-ts_type arkimex``) go to
+PETSc's options database. Each command imports the layer it drives when it
+runs: the PETSc layer must be imported after :func:`chaints.options.init`
+has put the options in place, and ``--help`` stays fast.
 """
 
 from __future__ import annotations
@@ -10,12 +13,12 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
-from .case import InputError
-
-EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+from .errors import EXIT_FAILED, EXIT_INPUT, EXIT_OK, InputError
+from .options import init, split_petsc_args
+from .provenance import history_line
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,9 +27,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_run(sub) -> None:
-    p = sub.add_parser("run", help="simulate one case file",
-                       description="Simulate one case. PETSc options (e.g. -ts_type arkimex "
-                                   "-ts_rtol 1e-8) may follow.")
+    p = sub.add_parser(
+        "run",
+        help="simulate one case file",
+        description="Simulate one case. PETSc options (e.g. -ts_type arkimex "
+        "-ts_rtol 1e-8) may follow.",
+    )
     p.add_argument("case", type=Path, help="case file (YAML)")
     p.add_argument("-o", "--output", type=Path, help="HDF5 output (default: CASE with .h5)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
@@ -34,7 +40,6 @@ def _add_run(sub) -> None:
 
 def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     from .case import load_case
-    from .options import init
 
     case = load_case(args.case)
     init(petsc_args)
@@ -43,8 +48,13 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     out = args.output or args.case.with_suffix(".h5")
     res = run_case(case, out)
     if args.json:
-        print(json.dumps({"status": res.status, "reason": res.reason, **res.metrics,
-                          "solver": res.solver}, default=_json_default, allow_nan=True))
+        print(
+            json.dumps(
+                {"status": res.status, "reason": res.reason, **res.metrics, "solver": res.solver},
+                default=_json_default,
+                allow_nan=True,
+            )
+        )
     else:
         _print_summary(args.case, res)
     if res.status != "ok":
@@ -59,7 +69,7 @@ def _json_default(value):
 
 
 def _print_summary(case_path: Path, res) -> None:
-    from .metrics import METRICS
+    from .quantities import METRICS
 
     print(f"{case_path}: {res.status}" + (f" ({res.reason})" if res.reason else ""))
     for name, value in res.metrics.items():
@@ -67,10 +77,12 @@ def _print_summary(case_path: Path, res) -> None:
         print(f"  {name:<20} {shown:>12} {METRICS[name][0]}")
     s = res.solver
     if "steps" in s:
-        print(f"  solver: {s['ts_type']}, {s['steps']} steps ({s['rejected_steps']} rejected), "
-              f"{s['snes_iterations']} SNES / {s['ksp_iterations']} KSP iterations, "
-              f"{s['function_evals']} F / {s['jacobian_evals']} J evaluations, "
-              f"{s['converged_reason']}, wall {s['wall_time']:.2f} s")
+        print(
+            f"  solver: {s['ts_type']}, {s['steps']} steps ({s['rejected_steps']} rejected), "
+            f"{s['snes_iterations']} SNES / {s['ksp_iterations']} KSP iterations, "
+            f"{s['function_evals']} F / {s['jacobian_evals']} J evaluations, "
+            f"{s['converged_reason']}, wall {s['wall_time']:.2f} s"
+        )
     if res.path:
         print(f"  written: {res.path}")
 
@@ -79,7 +91,9 @@ def _float_list(text: str) -> list[float]:
     try:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
 
 
 def _key_value(text: str) -> tuple[str, str]:
@@ -91,37 +105,64 @@ def _key_value(text: str) -> tuple[str, str]:
 
 def _add_plot(sub) -> None:
     p = sub.add_parser(
-        "plot", help="figures from case files or a sweep dataset",
+        "plot",
+        help="figures from case files or a sweep dataset",
         description="Make one figure. KIND: sequence, kinematics, freefall, support, energy "
-                    "(case files .h5), map, convergence (a sweep dataset .nc), animate "
-                    "(one case file; GIF, or MP4 with ffmpeg). freefall also takes a dataset.")
+        "(case files .h5), map, convergence (a sweep dataset .nc), animate "
+        "(one case file; GIF, or MP4 with ffmpeg). freefall also takes a dataset.",
+    )
     p.add_argument("kind", help="figure kind")
-    p.add_argument("inputs", type=Path, nargs="+", help="case files (.h5) or one sweep dataset (.nc)")
-    p.add_argument("-o", "--output", type=Path,
-                   help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate)")
+    p.add_argument(
+        "inputs", type=Path, nargs="+", help="case files (.h5) or one sweep dataset (.nc)"
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate)",
+    )
     p.add_argument("--label", action="append", help="legend label per input (repeat, in order)")
     g = p.add_argument_group("sequence")
-    g.add_argument("--times-ms", type=_float_list, metavar="T1,T2,...",
-                   help="frame times in ms (nearest frames; default: evenly spaced)")
+    g.add_argument(
+        "--times-ms",
+        type=_float_list,
+        metavar="T1,T2,...",
+        help="frame times in ms (nearest frames; default: evenly spaced)",
+    )
     g.add_argument("--panels", type=int, help="number of evenly spaced panels (default 8)")
     g = p.add_argument_group("kinematics")
-    g.add_argument("--sg-window", type=int, help="Savitzky-Golay window in frames, odd (default 11)")
+    g.add_argument(
+        "--sg-window", type=int, help="Savitzky-Golay window in frames, odd (default 11)"
+    )
     g.add_argument("--sg-order", type=int, help="Savitzky-Golay polynomial order (default 3)")
-    g.add_argument("--solver", action=argparse.BooleanOptionalAction, default=None,
-                   help="overlay the solver's own velocity and acceleration "
-                        "(default: for a single case only)")
+    g.add_argument(
+        "--solver",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="overlay the solver's own velocity and acceleration (default: for a single case only)",
+    )
     g = p.add_argument_group("support")
-    g.add_argument("--zoom-ms", type=float, help="half-width of the zoom around the peak, ms (default 10)")
+    g.add_argument(
+        "--zoom-ms", type=float, help="half-width of the zoom around the peak, ms (default 10)"
+    )
     g = p.add_argument_group("map, convergence")
     g.add_argument("--metric", help="metric variable (default fall_ratio)")
     g.add_argument("--x", dest="x_key", help="swept key on the x axis")
     g.add_argument("--y", dest="y_key", help="swept key on the y axis (map) or per line")
     g.add_argument("--style", choices=["heatmap", "lines"], help="map style (default heatmap)")
-    g.add_argument("--select", type=_key_value, action="append", metavar="KEY=VALUE",
-                   help="fix a swept key at its nearest value (repeat)")
-    g.add_argument("--reference", type=float,
-                   help="reference value to mark (convergence; default: continuum 0.8472 "
-                        "for fall_ratio of a dissipation-free, gap-free case)")
+    g.add_argument(
+        "--select",
+        type=_key_value,
+        action="append",
+        metavar="KEY=VALUE",
+        help="fix a swept key at its nearest value (repeat)",
+    )
+    g.add_argument(
+        "--reference",
+        type=float,
+        help="reference value to mark (convergence; default: continuum 0.8472 "
+        "for fall_ratio of a dissipation-free, gap-free case)",
+    )
     g = p.add_argument_group("animate")
     g.add_argument("--fps", type=float, help="frames per second of the animation (default 20)")
     g.add_argument("--max-frames", type=int, help="at most this many frames (default 120)")
@@ -132,9 +173,24 @@ def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
         raise InputError(f"plot: unknown option {petsc_args[0]}")
     from postprocess import make
 
-    options = {k: getattr(args, k) for k in ("times_ms", "panels", "sg_window", "sg_order",
-                                             "solver", "zoom_ms", "metric", "x_key", "y_key",
-                                             "style", "reference", "fps", "max_frames")}
+    options = {
+        k: getattr(args, k)
+        for k in (
+            "times_ms",
+            "panels",
+            "sg_window",
+            "sg_order",
+            "solver",
+            "zoom_ms",
+            "metric",
+            "x_key",
+            "y_key",
+            "style",
+            "reference",
+            "fps",
+            "max_frames",
+        )
+    }
     options["select"] = dict(args.select) if args.select else None
     for path in make(args.kind, args.inputs, args.output, labels=args.label, **options):
         print(f"written: {path}")
@@ -142,48 +198,81 @@ def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
 
 
 def _add_sweep(sub) -> None:
-    p = sub.add_parser("sweep", help="run a parameter study (MPI: mpiexec -n N chaints sweep ...)",
-                       description="Run every case of a study file into per-case HDF5 files and "
-                                   "one netCDF dataset. Cases already done are skipped. PETSc "
-                                   "options (e.g. -ts_type arkimex) may follow; they apply to "
-                                   "every case.")
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter study (MPI: mpiexec -n N chaints sweep ...)",
+        description="Run every case of a study file into per-case HDF5 files and "
+        "one netCDF dataset. Cases already done are skipped. PETSc "
+        "options (e.g. -ts_type arkimex) may follow; they apply to "
+        "every case.",
+    )
     p.add_argument("study", type=Path, help="study file (YAML)")
-    p.add_argument("-o", "--output", type=Path,
-                   help="output folder (default: the study's 'output', or next to the study)")
-    p.add_argument("--restart", action="store_true",
-                   help="recompute every case, even those already done (or failed)")
-    p.add_argument("--slice", metavar="K/M", dest="slice_spec",
-                   help="run only slice K of M (1 <= K <= M), e.g. for a job array; "
-                        "then build the dataset with 'chaints merge'")
-    p.add_argument("--progress", choices=("auto", "bar", "log", "none"), default="auto",
-                   help="progress on rank 0: a tqdm bar, log lines, or none; auto (default): "
-                        "a bar when stderr is a terminal, else log lines (under mpiexec the "
-                        "ranks have no terminal: ask for --progress bar)")
-    p.add_argument("--no-progress", dest="progress", action="store_const", const="none",
-                   help="same as --progress none")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        help="output folder (default: the study's 'output', or next to the study)",
+    )
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="recompute every case, even those already done (or failed)",
+    )
+    p.add_argument(
+        "--slice",
+        metavar="K/M",
+        dest="slice_spec",
+        help="run only slice K of M (1 <= K <= M), e.g. for a job array; "
+        "then build the dataset with 'chaints merge'",
+    )
+    p.add_argument(
+        "--progress",
+        choices=("auto", "bar", "log", "none"),
+        default="auto",
+        help="progress on rank 0: a tqdm bar, log lines, or none; auto (default): "
+        "a bar when stderr is a terminal, else log lines (under mpiexec the "
+        "ranks have no terminal: ask for --progress bar)",
+    )
+    p.add_argument(
+        "--no-progress",
+        dest="progress",
+        action="store_const",
+        const="none",
+        help="same as --progress none",
+    )
 
 
 def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    from .sweep import main
+    init(petsc_args)
+    from .sweep import run_study
 
-    return main(args.study, petsc_args=petsc_args, output=args.output, restart=args.restart,
-                slice_spec=args.slice_spec, progress=args.progress)
+    res = run_study(
+        args.study,
+        petsc_args=petsc_args,
+        output=args.output,
+        restart=args.restart,
+        slice_spec=args.slice_spec,
+        progress=args.progress,
+    )
+    return EXIT_FAILED if res.failed else EXIT_OK
 
 
 def _add_merge(sub) -> None:
-    p = sub.add_parser("merge", help="rebuild a study's dataset from its case files",
-                       description="Rebuild OUTPUT_DIR/<study>.nc from the case files in "
-                                   "OUTPUT_DIR (after a job array or a crash).")
+    p = sub.add_parser(
+        "merge",
+        help="rebuild a study's dataset from its case files",
+        description="Rebuild OUTPUT_DIR/<study>.nc from the case files in "
+        "OUTPUT_DIR (after a job array or a crash).",
+    )
     p.add_argument("output_dir", type=Path, help="the sweep's output folder")
-    p.add_argument("--study", type=Path,
-                   help="study file (default: the study stored in the newest case file)")
+    p.add_argument(
+        "--study", type=Path, help="study file (default: the study stored in the newest case file)"
+    )
 
 
 def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    from .options import init
-    from .sweep import history_line
-
-    init(petsc_args)
+    if petsc_args:
+        raise InputError(f"merge: unknown option {petsc_args[0]} (merge runs no solver)")
     from .dataset import merge
 
     path, study = merge(args.output_dir, history=history_line(), study_file=args.study)
@@ -200,11 +289,12 @@ COMMANDS: dict[str, tuple[Callable, Callable]] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .options import split_petsc_args
-
     ours, petsc_args = split_petsc_args(list(sys.argv[1:] if argv is None else argv))
-    parser = _Parser(prog="chaints", description="The free-falling U-folded chain (Markou et al. 2023) "
-                     "on PETSc TS, one case or a parameter study on MPI.")
+    parser = _Parser(
+        prog="chaints",
+        description="The free-falling U-folded chain (Markou et al. 2023) "
+        "on PETSc TS, one case or a parameter study on MPI.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add, _ in COMMANDS.values():
         add(sub)
@@ -212,7 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return COMMANDS[args.command][1](args, petsc_args)
     except InputError as err:
-        print(f"chaints: error: {err}", file=sys.stderr)
+        if err.echo:
+            print(f"chaints: error: {err}", file=sys.stderr)
         return EXIT_INPUT
 
 

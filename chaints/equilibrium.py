@@ -1,10 +1,11 @@
-"""The initial U: static equilibrium with O and P pinned (MODEL.md, 'Initial state').
+"""The initial U: static equilibrium with O and P pinned (docs/model.md, "Initial state").
 
 Newton from a poor guess fails (slack elements have no axial stiffness), so:
 guess two vertical strands joined by a half circle of diameter d_o (or the
 catenary for wide openings), solve the gap-free chain, then the full model
-from that solution, each with PETSc SNES (line-search Newton, trust region as
-a fallback) on the analytic tangent stiffness.
+from that solution, each with PETSc SNES (line-search Newton) on the analytic
+tangent stiffness, and pseudo-transient continuation (TSPSEUDO) where Newton
+stalls.
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from scipy.optimize import brentq
 
 from . import model
 from .case import Case
-from .problem import SNES_REASONS, TS_REASONS
+from .reasons import SNES_REASONS, TS_REASONS
 
-RESIDUAL_TOL = 1e-8   # N, max-norm
+RESIDUAL_TOL = 1e-8  # N, max-norm
 
 
 class EquilibriumError(RuntimeError):
@@ -156,7 +157,10 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
 
 def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
     tried = []
-    for name, method, names in (("newtonls", _newton, SNES_REASONS), ("pseudo", _pseudo, TS_REASONS)):
+    for name, method, names in (
+        ("newtonls", _newton, SNES_REASONS),
+        ("pseudo", _pseudo, TS_REASONS),
+    ):
         st = _Statics(case, p, X)
         code, its = method(st, X)
         reason = names.get(code, str(code))

@@ -1,7 +1,8 @@
-"""Phase metrics of a finished run (paper section 4; MODEL.md, 'Phases and what to measure').
+"""Phase metrics of a finished run (paper section 4; docs/model.md, "Phases and metrics").
 
-These names and units are used by every output: the case file's
-``/metrics``, the sweep dataset's variables and the figures.
+Their names and units (:data:`chaints.quantities.METRICS`) are used by every
+output: the case file's ``/metrics``, the sweep dataset's variables and the
+figures.
 """
 
 from __future__ import annotations
@@ -12,30 +13,8 @@ import numpy as np
 
 from . import model
 from .case import Case
-from .problem import Trajectory
-
-# name -> (units, long_name)
-METRICS: dict[str, tuple[str, str]] = {
-    "t_fall": ("s", "fall time: tip vertical velocity first turns positive"),
-    "fall_ratio": ("1", "t_fall / sqrt(2 L / g)"),
-    "y_tip_min": ("m", "lowest tip height"),
-    "v_tip_max": ("m s-1", "peak tip speed before t_fall"),
-    "t_vmax": ("s", "time of peak tip speed"),
-    "a_tip_max": ("m s-2", "peak tip acceleration magnitude"),
-    "t_amax": ("s", "time of peak tip acceleration"),
-    "tension_max": ("N", "peak force on the support |F_O|"),
-    "t_tension_max": ("s", "time of peak |F_O|"),
-    "tension_ratio": ("1", "tension_max / (M g)"),
-    "fx_max": ("N", "peak horizontal support force |F_Ox|"),
-    "t_fx_max": ("s", "time of peak |F_Ox|"),
-    "fy_max": ("N", "peak vertical support force |F_Oy|"),
-    "t_fy_max": ("s", "time of peak |F_Oy|"),
-    "whip_duration": ("s", "t_fall - t_vmax"),
-    "lead_over_free_fall": ("1", "largest (y_ff - y_tip) / L before t_fall"),
-    "rebound_height": ("m", "highest tip rise after t_fall above y_tip_min"),
-    "dissipated_fraction": ("1", "dissipated work at t_fall over released potential energy"),
-    "energy_error": ("1", "max |E(t) + W_d(t) - E(0)| over released potential energy"),
-}
+from .quantities import METRICS
+from .trajectory import Trajectory
 
 
 def undefined() -> dict[str, float]:
@@ -44,8 +23,9 @@ def undefined() -> dict[str, float]:
 
 
 def _energies(case: Case, X: np.ndarray, V: np.ndarray) -> dict[str, np.ndarray]:
-    return model.energies(X, V, model.pack(case.model_params()),
-                          model.lumped_masses(case.mass, case.n_elements))
+    return model.energies(
+        X, V, model.pack(case.model_params()), model.lumped_masses(case.mass, case.n_elements)
+    )
 
 
 def frame_energies(case: Case, traj: Trajectory) -> dict[str, np.ndarray]:

@@ -14,18 +14,34 @@ the ``P_*`` constants below.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numba
 import numpy as np
 
 # Slots of the parameter vector.
-(P_L0, P_KSO, P_KSC, P_GAP, P_C1, P_KD, P_VREF, P_CC, P_CD, P_N, P_EPS,
- P_CAIR, P_G, P_STIFF, P_OMREF) = range(15)
+(
+    P_L0,
+    P_KSO,
+    P_KSC,
+    P_GAP,
+    P_C1,
+    P_KD,
+    P_VREF,
+    P_CC,
+    P_CD,
+    P_N,
+    P_EPS,
+    P_CAIR,
+    P_G,
+    P_STIFF,
+    P_OMREF,
+) = range(15)
 N_PARAMS = 15
 
+
 def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
-    """Parameter vector of the kernels from a mapping of MODEL.md's keys."""
+    """Parameter vector of the kernels from a mapping of the model's keys (docs/model.md)."""
     p = np.zeros(N_PARAMS)
     p[P_L0] = params["length"] / params["n_elements"]
     p[P_KSO] = params["k_c"]
@@ -46,7 +62,7 @@ def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
 
 
 def lumped_masses(mass: float, ne: int) -> np.ndarray:
-    """Nodal masses: M/NE inside, M/(2 NE) at both ends (MODEL.md, 'Unknowns')."""
+    """Nodal masses: M/NE inside, M/(2 NE) at both ends (docs/model.md, "Unknowns")."""
     m = np.full(ne + 1, mass / ne)
     m[0] = m[-1] = mass / (2 * ne)
     return m
@@ -54,6 +70,7 @@ def lumped_masses(mass: float, ne: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------
 # Scalar constitutive laws (inlined into the kernels)
+
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _spring(l, lref, stiffening):
@@ -102,6 +119,7 @@ def _power_law(z, n, eps):
 # --------------------------------------------------------------------------
 # Geometry of one element and one bend (inlined into the kernels)
 
+
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _element(X, V, e):
     """Element e = (e, e+1), eqs. 8-11: length l, tangent t, relative velocity w, ldot = t . w."""
@@ -116,7 +134,7 @@ def _element(X, V, e):
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _bend(X, V, i):
-    """Turn theta at node i (eq. 9), its gradients (MODEL.md) and rate thetadot (eq. 21).
+    """Turn theta at node i (eq. 9), its gradients (docs/model.md) and rate thetadot (eq. 21).
 
     Returns theta, thetadot, the elements a = x_i - x_{i-1}, b = x_{i+1} - x_i,
     their squared lengths and dtheta/dx_{i-1} = perp(a)/|a|^2, dtheta/dx_{i+1} =
@@ -131,13 +149,18 @@ def _bend(X, V, i):
     lb2 = bx * bx + by * by
     gax, gay = -ay / la2, ax / la2
     gbx, gby = -by / lb2, bx / lb2
-    thdot = (gax * (V[i - 1, 0] - V[i, 0]) + gay * (V[i - 1, 1] - V[i, 1])
-             + gbx * (V[i + 1, 0] - V[i, 0]) + gby * (V[i + 1, 1] - V[i, 1]))
+    thdot = (
+        gax * (V[i - 1, 0] - V[i, 0])
+        + gay * (V[i - 1, 1] - V[i, 1])
+        + gbx * (V[i + 1, 0] - V[i, 0])
+        + gby * (V[i + 1, 1] - V[i, 1])
+    )
     return theta, thdot, ax, ay, bx, by, la2, lb2, gax, gay, gbx, gby
 
 
 # --------------------------------------------------------------------------
 # Forces
+
 
 @numba.njit(cache=True, error_model="numpy")
 def internal_forces(X, V, p, f):
@@ -184,6 +207,7 @@ def total_forces(X, V, p, m, f):
 # --------------------------------------------------------------------------
 # Jacobian: a fixed list of 2x2 blocks (row node, column node)
 
+
 def block_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
     """Row and column nodes of the 2x2 blocks written by :func:`force_jacobian`.
 
@@ -199,8 +223,7 @@ def block_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
     bd_r = (i[:, None, None] + loc[None, :, None] + 0 * loc[None, None, :]).ravel()
     bd_c = (i[:, None, None] + 0 * loc[None, :, None] + loc[None, None, :]).ravel()
     nodes = np.arange(ne + 1)
-    return (np.concatenate([el_r, bd_r, nodes]),
-            np.concatenate([el_c, bd_c, nodes]))
+    return (np.concatenate([el_r, bd_r, nodes]), np.concatenate([el_c, bd_c, nodes]))
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -228,7 +251,7 @@ def force_jacobian(X, V, p, Kx, Kv):
         # d(ldot)/dx_b = (I - t t^T) w / l
         pwx = (wx - ldot * tx) / l
         pwy = (wy - ldot * ty) / l
-        gx = dnc * tx + dnd * pwx               # dN/dx_b
+        gx = dnc * tx + dnd * pwx  # dN/dx_b
         gy = dnc * ty + dnd * pwy
         nl = N / l
         # K = df_b/dx_b = -(t g^T) - N (I - t t^T) / l
@@ -314,8 +337,14 @@ def force_jacobian(X, V, p, Kx, Kv):
             _put(Kv, b + i, 0.0, 0.0, 0.0, 0.0)
         else:
             # d(-c |v| v)/dv = -c (|v| I + v v^T / |v|)
-            _put(Kv, b + i, -cair * (speed + vx * vx / speed), -cair * vx * vy / speed,
-                 -cair * vx * vy / speed, -cair * (speed + vy * vy / speed))
+            _put(
+                Kv,
+                b + i,
+                -cair * (speed + vx * vx / speed),
+                -cair * vx * vy / speed,
+                -cair * vx * vy / speed,
+                -cair * (speed + vy * vy / speed),
+            )
 
 
 def n_blocks(ne: int) -> int:
@@ -325,6 +354,7 @@ def n_blocks(ne: int) -> int:
 
 # --------------------------------------------------------------------------
 # Energies, dissipation, support force
+
 
 @numba.njit(cache=True, error_model="numpy")
 def dissipation_power(X, V, p):
@@ -350,8 +380,8 @@ def dissipation_power(X, V, p):
 
 # Gauss-Legendre panels for the gap-contact energy integral
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
-_PANEL = 2.0    # panel length in indicator widths gap/c1
-_REACH = 20.0   # sech^2 is below 1e-17 beyond 20 indicator widths
+_PANEL = 2.0  # panel length in indicator widths gap/c1
+_REACH = 20.0  # sech^2 is below 1e-17 beyond 20 indicator widths
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -366,7 +396,7 @@ def _spring_energy(l, lref, stiffening):
 
 @numba.njit(cache=True, error_model="numpy")
 def _gap_term(l, lzero, lref, sign, width, stiff, gx, gw):
-    """S(l) H(l) - S(lzero) H(lzero) - int_lzero^l S H' dx, H = (1 + tanh(sign (x - lref)/width))/2."""
+    """S(l) H(l) - S(lzero) H(lzero) - int_lzero^l S H' dx, H = (1 + tanh(sign (x - lref)/w))/2."""
     lo = min(max(min(l, lzero), lref - _REACH * width), lref + _REACH * width)
     hi = min(max(max(l, lzero), lref - _REACH * width), lref + _REACH * width)
     integral = 0.0
@@ -378,7 +408,16 @@ def _gap_term(l, lzero, lref, sign, width, stiff, gx, gw):
             for q in range(gx.size):
                 x = c + 0.5 * h * gx[q]
                 t = np.tanh(sign * (x - lref) / width)
-                integral += gw[q] * 0.5 * h * _spring_energy(x, lref, stiff) * 0.5 * sign / width * (1.0 - t * t)
+                integral += (
+                    gw[q]
+                    * 0.5
+                    * h
+                    * _spring_energy(x, lref, stiff)
+                    * 0.5
+                    * sign
+                    / width
+                    * (1.0 - t * t)
+                )
         if l < lzero:
             integral = -integral
     H1 = 0.5 * (1.0 + np.tanh(sign * (l - lref) / width))
@@ -395,8 +434,9 @@ def _axial_energy_flat(l, p, gx, gw, out):
             out[k] = p[P_KSO] * _spring_energy(l[k], l0, stiff)
         else:
             width = gap / c1
-            out[k] = (p[P_KSO] * _gap_term(l[k], l0, l0, 1.0, width, stiff, gx, gw)
-                      + p[P_KSC] * _gap_term(l[k], l0, l0 - gap, -1.0, width, stiff, gx, gw))
+            out[k] = p[P_KSO] * _gap_term(l[k], l0, l0, 1.0, width, stiff, gx, gw) + p[
+                P_KSC
+            ] * _gap_term(l[k], l0, l0 - gap, -1.0, width, stiff, gx, gw)
 
 
 def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -408,7 +448,7 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     is a Gauss-Legendre sum over panels of two widths across the peak. U is
     zero at the taut length l0, as without gap; just below l0 the smooth
     indicator still pulls the element taut, so the slack range is not flat
-    and U there is positive (about 1e-3 J per element at l0 - gap/2).
+    and U there is positive (1.9e-3 J per element at l0 - gap/2 with Table 2's values).
     """
     l = np.ascontiguousarray(lengths, dtype=float)
     out = np.empty(l.size)
@@ -417,13 +457,13 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict[str, np.ndarray]:
-    """Kinetic, gravity, axial and bending energy for frames ``X``, ``V`` of shape (..., NE+1, 2)."""
+    """Kinetic, gravity, axial and bending energy of frames ``X``, ``V`` (..., NE+1, 2)."""
     d = np.diff(X, axis=-2)
     lengths = np.linalg.norm(d, axis=-1)
     a, b = d[..., :-1, :], d[..., 1:, :]
     theta = np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(-1))
     return {
-        "kinetic": 0.5 * (m * (V ** 2).sum(-1)).sum(-1),
+        "kinetic": 0.5 * (m * (V**2).sum(-1)).sum(-1),
         "gravity": p[P_G] * (m * X[..., 1]).sum(-1),
         "axial": axial_energy(lengths, p).sum(-1),
         # U_b = -4 c_c ln cos(theta/2), the potential of eq. 20
@@ -456,7 +496,7 @@ def tip_acceleration(X, V, p, m, f3):
     """Acceleration of the tip P from its forces (eq. 2): element NE-1, node NE-1's moment,
     gravity and drag, so the last three nodes suffice."""
     n = X.shape[0]
-    internal_forces(X[n - 3:], V[n - 3:], p, f3)
+    internal_forces(X[n - 3 :], V[n - 3 :], p, f3)
     vx, vy = V[n - 1, 0], V[n - 1, 1]
     drag = p[P_CAIR] * np.sqrt(vx * vx + vy * vy)
     mt = m[n - 1]

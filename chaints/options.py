@@ -1,9 +1,17 @@
-"""PETSc options from the command line: split them from ours, start PETSc with them."""
+"""PETSc options from the command line: split them from ours, start PETSc with them.
+
+petsc4py reads its start-up options when ``petsc4py.PETSc`` is first
+imported, so :func:`init` must run before any module of the PETSc layer
+(:mod:`chaints.problem`, :mod:`chaints.equilibrium`, :mod:`chaints.run`,
+:mod:`chaints.sweep`) is imported; the command line does that. Called after
+PETSc has started, it adds the options to the database instead.
+"""
 
 from __future__ import annotations
 
 import re
-from typing import Sequence
+import sys
+from collections.abc import Sequence
 
 _PETSC_OPT = re.compile(r"^-[A-Za-z][A-Za-z0-9_]+$")
 _NUMBER = re.compile(r"^-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -29,7 +37,18 @@ def split_petsc_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def init(petsc_args: Sequence[str] = ()) -> None:
-    """Initialise petsc4py with ``petsc_args`` in its options database (once per process)."""
-    import petsc4py
+    """Start MPI and PETSc with ``petsc_args`` in the options database (added, if already started).
 
+    MPI is started by mpi4py first, with ``MPI_THREAD_MULTIPLE``: PETSc would
+    start it without threads, and the sweep's coordinator runs in a thread.
+    """
+    import petsc4py
+    from mpi4py import MPI  # noqa: F401
+
+    if "petsc4py.PETSc" in sys.modules:
+        if petsc_args:
+            from petsc4py import PETSc
+
+            PETSc.Options().insertString(" ".join(petsc_args))
+        return
     petsc4py.init(["chaints", *petsc_args])

@@ -12,7 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import mpi4py
 import numpy as np
+import petsc4py
+from mpi4py import MPI
+from petsc4py import PETSc
 
 from . import __version__, casefile, metrics
 from .case import Case
@@ -31,12 +35,14 @@ class CaseResult:
     path: Path | None = None
 
 
-def run_case(case: Case, output: str | Path | None = None,
-             extra_attrs: dict[str, Any] | None = None) -> CaseResult:
+def run_case(
+    case: Case, output: str | Path | None = None, extra_attrs: dict[str, Any] | None = None
+) -> CaseResult:
     """Solve ``case``; write its HDF5 file to ``output`` when given.
 
     PETSc options must already be in the options database
     (:func:`chaints.options.init`); they apply to the TS, its SNES, KSP and PC.
+    The case file records the software versions (:func:`versions`) too.
     """
     wall0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
@@ -70,8 +76,28 @@ def run_case(case: Case, output: str | Path | None = None,
     solver["wall_time"] = time.perf_counter() - wall0
     path = None
     if output is not None:
-        attrs = {"chaints_version": __version__, **(extra_attrs or {})}
-        path = casefile.write(output, params=case.resolved(), arrays=arrays, metrics=values,
-                              solver=solver, status=status, reason=reason, extra_attrs=attrs,
-                              effective=case.model_params())
+        attrs = {**versions(), **(extra_attrs or {})}
+        path = casefile.write(
+            output,
+            params=case.resolved(),
+            arrays=arrays,
+            metrics=values,
+            solver=solver,
+            status=status,
+            reason=reason,
+            extra_attrs=attrs,
+            effective=case.model_params(),
+        )
     return CaseResult(status=status, reason=reason, metrics=values, solver=solver, path=path)
+
+
+def versions() -> dict[str, str]:
+    """chaints, PETSc, petsc4py, MPI library and mpi4py versions of this process."""
+    major, minor, sub = PETSc.Sys.getVersion()
+    return {
+        "chaints_version": __version__,
+        "petsc_version": f"{major}.{minor}.{sub}",
+        "petsc4py_version": petsc4py.__version__,
+        "mpi_library": MPI.Get_library_version().splitlines()[0].strip(),
+        "mpi4py_version": mpi4py.__version__,
+    }

@@ -28,13 +28,16 @@ import hashlib
 import itertools
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping, get_origin
+from typing import Any, Literal, get_origin
 
 import numpy as np
 
-from .case import Case, InputError, make_case, read_yaml
+from .case import Case, make_case
+from .errors import InputError
+from .yamlfile import read_yaml
 
 STUDY_KEYS = ("title", "base", "sweep", "combine", "output")
 COMBINE = ("product", "zip")
@@ -52,10 +55,6 @@ def case_hash(case: Case) -> str:
     return hashlib.sha256(case_json(case).encode()).hexdigest()[:12]
 
 
-def case_filename(case: Case) -> str:
-    return f"case-{case_hash(case)}.h5"
-
-
 def estimated_cost(case: Case) -> float:
     """Relative cost of a case, for "most expensive first" and for slices.
 
@@ -70,16 +69,16 @@ def estimated_cost(case: Case) -> float:
     t_sim = case.t_end
     if case.stop_after_fall is not None:
         t_sim = min(t_sim, 0.95 * case.free_fall_time + case.stop_after_fall)
-    return case.n_elements ** 1.5 * t_sim * math.exp(3.0 * (1.0 - case.n) ** 2)
+    return case.n_elements**1.5 * t_sim * math.exp(3.0 * (1.0 - case.n) ** 2)
 
 
 @dataclass(frozen=True)
 class StudyCase:
     """One case of a study: its place in the sweep and its validated parameters."""
 
-    index: int                      # flat position in the expansion (C order)
-    sweep_index: tuple[int, ...]    # position along each dimension (zip: one)
-    coords: dict[str, Any]          # swept key -> resolved value
+    index: int  # flat position in the expansion (C order)
+    sweep_index: tuple[int, ...]  # position along each dimension (zip: one)
+    coords: dict[str, Any]  # swept key -> resolved value
     case: Case
     hash: str
     cost: float
@@ -102,11 +101,11 @@ class Study:
 
     name: str
     title: str
-    base: dict[str, Any]                 # the base case mapping (as given, file resolved)
-    sweep: dict[str, list[Any]]          # key -> resolved values, in file order
+    base: dict[str, Any]  # the base case mapping (as given, file resolved)
+    sweep: dict[str, list[Any]]  # key -> resolved values, in file order
     combine: str
     output: Path
-    text: str = ""                       # the study file's text
+    text: str = ""  # the study file's text
     source: str = "study"
     cases: list[StudyCase] = field(default_factory=list)
 
@@ -123,9 +122,13 @@ class Study:
 
     def definition(self) -> dict[str, Any]:
         """What :func:`from_definition` needs to rebuild the expansion (stored in case files)."""
-        return {"name": self.name, "title": self.title, "base": self.base,
-                "sweep": [[k, v] for k, v in self.sweep.items()],   # a list: keeps the order
-                "combine": self.combine}
+        return {
+            "name": self.name,
+            "title": self.title,
+            "base": self.base,
+            "sweep": [[k, v] for k, v in self.sweep.items()],  # a list: keeps the order
+            "combine": self.combine,
+        }
 
     def definition_json(self) -> str:
         return json.dumps(self.definition(), sort_keys=True, separators=(",", ":"))
@@ -167,6 +170,7 @@ def parse_slice(text: str) -> tuple[int, int]:
 
 # ---------------------------------------------------------------- validation
 
+
 def _kind(key: str) -> str:
     ann = Case.model_fields[key].annotation
     if ann is int:
@@ -188,21 +192,28 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
             raise InputError(f"{where}: value [] is not allowed: give at least one value")
         for v in spec:
             if v is None or isinstance(v, (list, dict, bool)):
-                raise InputError(f"{where}: value {v!r} is not allowed: sweep values must be "
-                                 "numbers or strings")
+                raise InputError(
+                    f"{where}: value {v!r} is not allowed: sweep values must be numbers or strings"
+                )
         return list(spec)
     if isinstance(spec, Mapping):
         extra = [k for k in spec if k not in RANGE_KEYS]
         if extra:
-            raise InputError(f"{where}: unknown range key '{extra[0]}'; allowed: start, stop, num, log")
+            raise InputError(
+                f"{where}: unknown range key '{extra[0]}'; allowed: start, stop, num, log"
+            )
         for k in ("start", "stop", "num"):
             if k not in spec:
-                raise InputError(f"{where}: range {dict(spec)!r} is missing '{k}': "
-                                 "a range is {start, stop, num} with optional log: true")
+                raise InputError(
+                    f"{where}: range {dict(spec)!r} is missing '{k}': "
+                    "a range is {start, stop, num} with optional log: true"
+                )
         start, stop, num, log = spec["start"], spec["stop"], spec["num"], spec.get("log", False)
         for k, v in (("start", start), ("stop", stop)):
             if not _is_number(v) or not math.isfinite(v):
-                raise InputError(f"{where}.{k}: value {v!r} is not allowed: must be a finite number")
+                raise InputError(
+                    f"{where}.{k}: value {v!r} is not allowed: must be a finite number"
+                )
         if not isinstance(num, int) or isinstance(num, bool) or num < 1:
             raise InputError(f"{where}.num: value {num!r} is not allowed: must be an integer >= 1")
         if not isinstance(log, bool):
@@ -211,20 +222,26 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
             raise InputError(f"{where}: a range is not allowed for a text key: give a list")
         if log:
             if start <= 0 or stop <= 0:
-                raise InputError(f"{where}: range {dict(spec)!r} is not allowed: log: true needs "
-                                 "start > 0 and stop > 0")
+                raise InputError(
+                    f"{where}: range {dict(spec)!r} is not allowed: log: true needs "
+                    "start > 0 and stop > 0"
+                )
             vals = np.geomspace(start, stop, num)
         else:
             vals = np.linspace(start, stop, num)
         if _kind(key) == "int":
             out = [int(round(v)) for v in vals]
             if len(set(out)) != len(out):
-                raise InputError(f"{where}: range {dict(spec)!r} is not allowed: rounding to "
-                                 f"integers gives repeated values {out}")
+                raise InputError(
+                    f"{where}: range {dict(spec)!r} is not allowed: rounding to "
+                    f"integers gives repeated values {out}"
+                )
             return out
         return [float(v) for v in vals]
-    raise InputError(f"{where}: value {spec!r} is not allowed: give a list of values or "
-                     "{start, stop, num} (with optional log: true)")
+    raise InputError(
+        f"{where}: value {spec!r} is not allowed: give a list of values or "
+        "{start, stop, num} (with optional log: true)"
+    )
 
 
 def load_study(path: str | Path, output: str | Path | None = None) -> Study:
@@ -232,18 +249,28 @@ def load_study(path: str | Path, output: str | Path | None = None) -> Study:
     path = Path(path)
     data = read_yaml(path)
     text = path.read_text()
-    return make_study(data, source=str(path), base_dir=path.parent, name=path.stem,
-                      text=text, output=output)
+    return make_study(
+        data, source=str(path), base_dir=path.parent, name=path.stem, text=text, output=output
+    )
 
 
-def make_study(data: Any, *, source: str = "study", base_dir: str | Path = ".",
-               name: str = "study", text: str = "", output: str | Path | None = None) -> Study:
+def make_study(
+    data: Any,
+    *,
+    source: str = "study",
+    base_dir: str | Path = ".",
+    name: str = "study",
+    text: str = "",
+    output: str | Path | None = None,
+) -> Study:
     """Validate a study mapping (see the module doc) into a :class:`Study` with its cases."""
     src = source
     base_dir = Path(base_dir)
     if not isinstance(data, Mapping):
-        raise InputError(f"{src}: expected a mapping with keys {', '.join(STUDY_KEYS)}, "
-                         f"got {type(data).__name__}")
+        raise InputError(
+            f"{src}: expected a mapping with keys {', '.join(STUDY_KEYS)}, "
+            f"got {type(data).__name__}"
+        )
     for key in data:
         if key not in STUDY_KEYS:
             raise InputError(f"{src}: unknown key '{key}'; allowed keys: {', '.join(STUDY_KEYS)}")
@@ -263,45 +290,67 @@ def make_study(data: Any, *, source: str = "study", base_dir: str | Path = ".",
         if base is None:
             base = {}
         if not isinstance(base, Mapping):
-            raise InputError(f"{src}: base file {base_path}: expected a mapping of case keys, "
-                             f"got {type(base).__name__}")
+            raise InputError(
+                f"{src}: base file {base_path}: expected a mapping of case keys, "
+                f"got {type(base).__name__}"
+            )
     elif not isinstance(base, Mapping):
-        raise InputError(f"{src}: base: value {base!r} is not allowed: must be a case mapping "
-                         "or the path of a case file")
+        raise InputError(
+            f"{src}: base: value {base!r} is not allowed: must be a case mapping "
+            "or the path of a case file"
+        )
     base = dict(base)
     make_case(base, source=f"{src}: base")
 
     sweep_spec = data.get("sweep")
     if not isinstance(sweep_spec, Mapping) or not sweep_spec:
-        raise InputError(f"{src}: sweep: value {sweep_spec!r} is not allowed: must be a mapping "
-                         "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]}")
+        raise InputError(
+            f"{src}: sweep: value {sweep_spec!r} is not allowed: must be a mapping "
+            "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]}"
+        )
     for key in sweep_spec:
         if key not in Case.model_fields:
-            raise InputError(f"{src}: sweep: unknown case key '{key}'; allowed: "
-                             + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE))
+            raise InputError(
+                f"{src}: sweep: unknown case key '{key}'; allowed: "
+                + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE)
+            )
         if key in NOT_SWEEPABLE:
-            raise InputError(f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
-                             "options); sweep ts_type, rtol, atol or give PETSc options on "
-                             "the command line")
+            raise InputError(
+                f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
+                "options); sweep ts_type, rtol, atol or give PETSc options on "
+                "the command line"
+            )
     raw = {key: _values(src, key, spec) for key, spec in sweep_spec.items()}
 
     combine = data.get("combine", "product")
     if combine not in COMBINE:
-        raise InputError(f"{src}: combine: value {combine!r} is not allowed: must be one of "
-                         + ", ".join(COMBINE))
+        raise InputError(
+            f"{src}: combine: value {combine!r} is not allowed: must be one of "
+            + ", ".join(COMBINE)
+        )
     if combine == "zip":
         lengths = {k: len(v) for k, v in raw.items()}
         if len(set(lengths.values())) > 1:
-            raise InputError(f"{src}: combine: zip needs lists of equal length, got "
-                             + ", ".join(f"{k}: {n}" for k, n in lengths.items()))
+            raise InputError(
+                f"{src}: combine: zip needs lists of equal length, got "
+                + ", ".join(f"{k}: {n}" for k, n in lengths.items())
+            )
 
     out = output if output is not None else data.get("output", name)
     if not isinstance(out, (str, Path)) or not str(out):
         raise InputError(f"{src}: output: value {out!r} is not allowed: must be a folder path")
     out = Path(out) if output is not None else base_dir / out
 
-    study = Study(name=name, title=title, base=base, sweep={}, combine=combine,
-                  output=out, text=text, source=src)
+    study = Study(
+        name=name,
+        title=title,
+        base=base,
+        sweep={},
+        combine=combine,
+        output=out,
+        text=text,
+        source=src,
+    )
     _expand(study, raw)
     return study
 
@@ -310,28 +359,38 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
     """Validate every case; resolve the sweep values (e.g. ``0`` -> ``0.0`` for a float key)."""
     keys = list(raw)
     if study.combine == "product":
-        combos = [(idx, tuple(raw[k][i] for k, i in zip(keys, idx)))
-                  for idx in itertools.product(*(range(len(raw[k])) for k in keys))]
+        combos = [
+            (idx, tuple(raw[k][i] for k, i in zip(keys, idx, strict=True)))
+            for idx in itertools.product(*(range(len(raw[k])) for k in keys))
+        ]
     else:
         combos = [((i,), tuple(raw[k][i] for k in keys)) for i in range(len(raw[keys[0]]))]
     resolved: dict[str, list[Any]] = {k: [None] * len(raw[k]) for k in keys}
     seen: dict[str, StudyCase] = {}
     cases = []
     for flat, (idx, vals) in enumerate(combos):
-        values = dict(zip(keys, vals))
+        values = dict(zip(keys, vals, strict=True))
         label = ", ".join(f"{k}={v!r}" for k, v in values.items())
         case = make_case({**study.base, **values}, source=f"{study.source}: sweep case {label}")
         res = case.resolved()
         coords = {k: res[k] for k in keys}
         if study.combine == "product":
-            for k, i in zip(keys, idx):
+            for k, i in zip(keys, idx, strict=True):
                 resolved[k][i] = coords[k]
         h = case_hash(case)
         if h in seen:
-            raise InputError(f"{study.source}: sweep: case {label} is not allowed: it repeats "
-                             f"case {seen[h].label()} (same resolved parameters)")
-        sc = StudyCase(index=flat, sweep_index=tuple(idx), coords=coords, case=case, hash=h,
-                       cost=estimated_cost(case))
+            raise InputError(
+                f"{study.source}: sweep: case {label} is not allowed: it repeats "
+                f"case {seen[h].label()} (same resolved parameters)"
+            )
+        sc = StudyCase(
+            index=flat,
+            sweep_index=tuple(idx),
+            coords=coords,
+            case=case,
+            hash=h,
+            cost=estimated_cost(case),
+        )
         seen[h] = sc
         cases.append(sc)
     if study.combine == "zip":
@@ -340,11 +399,20 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
     study.cases = cases
 
 
-def from_definition(defn: Mapping[str, Any], *, output: str | Path, text: str = "",
-                    source: str = "study") -> Study:
+def from_definition(
+    defn: Mapping[str, Any], *, output: str | Path, text: str = "", source: str = "study"
+) -> Study:
     """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files)."""
-    study = Study(name=defn["name"], title=defn.get("title", defn["name"]), base=dict(defn["base"]),
-                  sweep={}, combine=defn["combine"], output=Path(output), text=text, source=source)
+    study = Study(
+        name=defn["name"],
+        title=defn.get("title", defn["name"]),
+        base=dict(defn["base"]),
+        sweep={},
+        combine=defn["combine"],
+        output=Path(output),
+        text=text,
+        source=source,
+    )
     sweep = defn["sweep"]
     pairs = sweep.items() if isinstance(sweep, Mapping) else sweep
     _expand(study, {k: list(v) for k, v in pairs})

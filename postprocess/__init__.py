@@ -1,7 +1,9 @@
 """Figures from chaints outputs (case files, sweep datasets): the paper's plots.
 
 ``chaints plot KIND INPUT... [-o OUT]`` calls :func:`postprocess.dispatch.make`;
-one module per figure kind (see :data:`postprocess.dispatch.KINDS`).
+one module per figure kind (see :data:`postprocess.dispatch.KINDS`). In each, a
+function builds the :class:`matplotlib.figure.Figure` (``figure``; for datasets
+``dataset_figure``, ``map_figure``, ``convergence_figure``) and ``plot`` saves it.
 """
 
 from .dispatch import KINDS, make

@@ -13,13 +13,17 @@ from __future__ import annotations
 import math
 import shutil
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from chaints.case import InputError
+from chaints.errors import InputError
 
 from . import style
 from .io import CaseData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_FPS = 20.0
 DEFAULT_MAX_FRAMES = 120
@@ -42,16 +46,39 @@ def _write_gif(fig, ax, artists, frames, update, output: Path, fps: float) -> No
             ax.draw_artist(a)
         w, h = canvas.get_width_height()
         rgba = np.asarray(canvas.buffer_rgba()).reshape(h, w, 4)
-        images.append(Image.fromarray(rgba[:, :, :3].copy()).convert("P", palette=Image.Palette.ADAPTIVE,
-                                                                   colors=64))
-    images[0].save(output, save_all=True, append_images=images[1:], loop=0,
-                   duration=int(round(1000.0 / fps)), optimize=False)
+        images.append(
+            Image.fromarray(rgba[:, :, :3].copy()).convert(
+                "P", palette=Image.Palette.ADAPTIVE, colors=64
+            )
+        )
+    images[0].save(
+        output,
+        save_all=True,
+        append_images=images[1:],
+        loop=0,
+        duration=int(round(1000.0 / fps)),
+        optimize=False,
+    )
 
 
-def _setup(case: CaseData, height: float = 6.4):
+def frame_indices(n_frames: int, max_frames: int) -> np.ndarray:
+    """Indices of the frames drawn: at most ``max_frames``, evenly spaced over ``n_frames``."""
+    return np.unique(np.linspace(0, n_frames - 1, min(max_frames, n_frames)).round().astype(int))
+
+
+def poster_frame(case: CaseData) -> int:
+    """The frame nearest t_fall (the whip), or the last one when the case has no t_fall."""
+    t = case.time
+    tf = case.metric("t_fall")
+    return int(np.argmin(np.abs(t - tf))) if not math.isnan(tf) else len(t) - 1
+
+
+def _scene(case: CaseData, height: float = 6.4):
+    """Figure, axes, the artists redrawn per frame and ``draw(i)`` that sets them to frame i."""
     import matplotlib.pyplot as plt
 
     pos = case["nodes/position"]
+    t = case.time
     L, d_o = case.length, case.opening
     pad = 0.04 * L
     xlim = (min(pos[:, :, 0].min(), 0.0) - pad, max(pos[:, :, 0].max(), d_o) + pad)
@@ -69,27 +96,42 @@ def _setup(case: CaseData, height: float = 6.4):
     ax.set(xlabel="x [m]", ylabel="y [m]")
     (trail,) = ax.plot([], [], color="#999999", linewidth=0.8, linestyle="--", animated=True)
     (chain,) = ax.plot([], [], color="black", linestyle="-", linewidth=1.6, animated=True)
-    (tip,) = ax.plot([], [], "o", color="black", markerfacecolor="white", markersize=5,
-                     animated=True)
+    (tip,) = ax.plot(
+        [], [], "o", color="black", markerfacecolor="white", markersize=5, animated=True
+    )
     ax.set_title(" \n ")  # room for the two-line title below, drawn per frame
     fig.tight_layout()  # once: a layout engine per frame would be slow
-    title = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom",
-                    animated=True)
-    return fig, ax, chain, tip, trail, title
+    title = ax.text(0.5, 1.01, "", transform=ax.transAxes, ha="center", va="bottom", animated=True)
+
+    def draw(i: int) -> None:
+        chain.set_data(pos[i, :, 0], pos[i, :, 1])
+        tip.set_data([pos[i, -1, 0]], [pos[i, -1, 1]])
+        j0 = max(0, i - 200)
+        trail.set_data(pos[j0 : i + 1, -1, 0], pos[j0 : i + 1, -1, 1])
+        title.set_text(f"{case.label}\nt = {t[i] * 1e3:6.1f} ms")
+
+    return fig, ax, (trail, chain, tip, title), draw
 
 
-def _draw(case: CaseData, i: int, chain, tip, trail, title) -> None:
-    pos = case["nodes/position"]
-    t = case.time
-    chain.set_data(pos[i, :, 0], pos[i, :, 1])
-    tip.set_data([pos[i, -1, 0]], [pos[i, -1, 1]])
-    j0 = max(0, i - 200)
-    trail.set_data(pos[j0:i + 1, -1, 0], pos[j0:i + 1, -1, 1])
-    title.set_text(f"{case.label}\nt = {t[i] * 1e3:6.1f} ms")
+def poster(case: CaseData) -> Figure:
+    """The still of :func:`poster_frame`, as written next to the animation."""
+    with style.figure_style():
+        fig, _, artists, draw = _scene(case)
+        for a in artists:
+            a.set_animated(False)
+        draw(poster_frame(case))
+    return fig
 
 
-def plot(case: CaseData, output: str | Path, *, fps: float = DEFAULT_FPS,
-         max_frames: int = DEFAULT_MAX_FRAMES, **_) -> list[Path]:
+def plot(
+    case: CaseData,
+    output: str | Path,
+    *,
+    fps: float = DEFAULT_FPS,
+    max_frames: int = DEFAULT_MAX_FRAMES,
+    **_,
+) -> list[Path]:
+    """Write the animation of :func:`frame_indices` to ``output`` and :func:`poster` beside it."""
     import matplotlib.pyplot as plt
 
     output = Path(output)
@@ -100,30 +142,18 @@ def plot(case: CaseData, output: str | Path, *, fps: float = DEFAULT_FPS,
         raise InputError(f"{output}: MP4 needs ffmpeg, which is not on the PATH; write a .gif")
     if fps <= 0 or max_frames < 2:
         raise InputError("--fps must be > 0 and --max-frames >= 2")
-    t = case.time
-    frames = np.unique(np.linspace(0, len(t) - 1, min(max_frames, len(t))).round().astype(int))
+    drawn = frame_indices(len(case.time), max_frames)
     output.parent.mkdir(parents=True, exist_ok=True)
     with style.figure_style():
-        fig, ax, chain, tip, trail, title = _setup(case)
-        artists = (trail, chain, tip, title)
+        fig, ax, artists, draw = _scene(case)
         if suffix == ".mp4":
             from matplotlib.animation import FFMpegWriter, FuncAnimation
 
             for a in artists:
                 a.set_animated(False)
-            anim = FuncAnimation(fig, lambda i: _draw(case, i, chain, tip, trail, title),
-                                 frames=frames, blit=False)
+            anim = FuncAnimation(fig, draw, frames=drawn, blit=False)
             anim.save(output, writer=FFMpegWriter(fps=fps), dpi=DPI)
         else:
-            _write_gif(fig, ax, artists, frames, lambda i: _draw(case, i, chain, tip, trail, title),
-                       output, fps)
+            _write_gif(fig, ax, artists, drawn, draw, output, fps)
         plt.close(fig)
-        # poster: the frame nearest t_fall (or the last one)
-        tf = case.metric("t_fall")
-        i = int(np.argmin(np.abs(t - tf))) if not math.isnan(tf) else len(t) - 1
-        fig, ax, chain, tip, trail, title = _setup(case)
-        for a in (trail, chain, tip, title):
-            a.set_animated(False)
-        _draw(case, i, chain, tip, trail, title)
-        poster = style.save(fig, output.with_suffix(".png"))
-    return [output, poster]
+    return [output, style.save(poster(case), output.with_suffix(".png"))]

@@ -16,11 +16,12 @@ animate    one case file          GIF (or MP4 with ffmpeg) + poster PNG
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import import_module
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
-from chaints.case import InputError
+from chaints.errors import InputError
 
 from . import io
 
@@ -43,11 +44,16 @@ def default_output(kind: str, inputs: Sequence[str | Path]) -> Path:
     return first.with_name(f"{first.stem}_{kind}{KINDS[kind][2]}")
 
 
-def make(kind: str, inputs: Sequence[str | Path], output: str | Path | None = None,
-         labels: Sequence[str] | None = None, **options: Any) -> list[Path]:
+def make(
+    kind: str,
+    inputs: Sequence[str | Path],
+    output: str | Path | None = None,
+    labels: Sequence[str] | None = None,
+    **options: Any,
+) -> list[Path]:
     """Make the figure ``kind`` from ``inputs``; returns the files written.
 
-    Options are those of the kind's ``plot`` function (see each module);
+    Options are keyword arguments of the kind's functions (see each module);
     unknown options are ignored. Bad inputs raise :class:`InputError`.
     """
     if kind not in KINDS:
@@ -62,16 +68,24 @@ def make(kind: str, inputs: Sequence[str | Path], output: str | Path | None = No
     kinds = [io.kind_of(p) for p in inputs]  # raises for missing/unreadable files
 
     if needs in ("case", "dataset") and len(inputs) != 1:
-        raise InputError(f"plot {kind}: takes one {'case file' if needs == 'case' else 'sweep dataset'}, "
-                         f"got {len(inputs)} inputs")
+        one = "case file" if needs == "case" else "sweep dataset"
+        raise InputError(f"plot {kind}: takes one {one}, got {len(inputs)} inputs")
     if needs == "dataset" or (needs == "any" and kinds[0] == "dataset"):
         if len(inputs) != 1 or kinds[0] != "dataset":
-            raise InputError(f"plot {kind}: needs one sweep dataset (.nc), got {inputs[0]} "
-                             f"({kinds[0]})" if len(inputs) == 1 else
-                             f"plot {kind}: give either one sweep dataset or case files")
+            raise InputError(
+                f"plot {kind}: needs one sweep dataset (.nc), got {inputs[0]} ({kinds[0]})"
+                if len(inputs) == 1
+                else f"plot {kind}: give either one sweep dataset or case files"
+            )
         ds = io.load_dataset(inputs[0])
-        fn = getattr(module, "plot_convergence" if kind == "convergence" else
-                     "plot_map" if kind == "map" else "plot_dataset")
+        fn = getattr(
+            module,
+            "plot_convergence"
+            if kind == "convergence"
+            else "plot_map"
+            if kind == "map"
+            else "plot_dataset",
+        )
         written = fn(ds, out, source=inputs[0], **options)
     else:
         cases = io.load_cases(inputs, labels)

@@ -15,6 +15,7 @@ Phases shaded as in :mod:`postprocess.kinematics`.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,8 +23,12 @@ from . import style
 from .io import CaseData
 from .kinematics import shade_phases
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-def plot(case: CaseData, output: str | Path, **_) -> Path:
+
+def figure(case: CaseData, **_) -> Figure:
+    """The two panels of the module docstring, as a :class:`matplotlib.figure.Figure`."""
     import matplotlib.pyplot as plt
 
     t = case.time * 1e3
@@ -37,19 +42,40 @@ def plot(case: CaseData, output: str | Path, **_) -> Path:
     closure = (ek + ug + ua + ub + wd) - (ek[0] + ug[0] + ua[0] + ub[0])
     mJ = 1e3
     with style.figure_style():
-        fig, (ax, ar) = plt.subplots(2, 1, figsize=(6.5, 5.2), sharex=True, constrained_layout=True,
-                                     gridspec_kw={"height_ratios": [3, 1]})
-        layers = [("kinetic $E_k$", ek, "#FFFFFF", "////"),
-                  ("elastic stored $\\Delta(U_a+U_b)$", elastic, "#888888", None),
-                  ("dissipated work $W_d$", wd, "#CCCCCC", "...")]
+        fig, (ax, ar) = plt.subplots(
+            2,
+            1,
+            figsize=(6.5, 5.2),
+            sharex=True,
+            constrained_layout=True,
+            gridspec_kw={"height_ratios": [3, 1]},
+        )
+        layers = [
+            ("kinetic $E_k$", ek, "#FFFFFF", "////"),
+            ("elastic stored $\\Delta(U_a+U_b)$", elastic, "#888888", None),
+            ("dissipated work $W_d$", wd, "#CCCCCC", "..."),
+        ]
         base = np.zeros_like(t)
         for name, e, color, hatch in layers:
             top = base + e * mJ
-            ax.fill_between(t, base, top, facecolor=color, edgecolor="#333333", hatch=hatch,
-                            linewidth=0.4, label=name)
+            ax.fill_between(
+                t,
+                base,
+                top,
+                facecolor=color,
+                edgecolor="#333333",
+                hatch=hatch,
+                linewidth=0.4,
+                label=name,
+            )
             base = top
-        ax.plot(t, released * mJ, color="black", linewidth=1.6,
-                label="gravitational energy released $-\\Delta U_g$")
+        ax.plot(
+            t,
+            released * mJ,
+            color="black",
+            linewidth=1.6,
+            label="gravitational energy released $-\\Delta U_g$",
+        )
         shade_phases(ax, case, scale=1e3)
         ax.set(ylabel="energy [mJ]", title=f"{case.label}: energy ledger")
         ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.9))
@@ -59,4 +85,9 @@ def plot(case: CaseData, output: str | Path, **_) -> Path:
         ar.set(xlabel="time $t$ [ms]", ylabel="closure [mJ]", xlim=(t[0], t[-1]))
         ar.set_title("$E(t) + W_d(t) - E(0)$  (energy closure, integration error)", fontsize=9)
         shade_phases(ar, case, scale=1e3, labels=False)
-        return style.save(fig, output)
+    return fig
+
+
+def plot(case: CaseData, output: str | Path, **options) -> Path:
+    """Write :func:`figure` to ``output``."""
+    return style.save(figure(case, **options), output)

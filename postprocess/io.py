@@ -2,7 +2,7 @@
 
 Every failure a user can cause (missing file, a file of the wrong kind, a
 dataset without the variable or dimension a figure needs) is raised as
-:class:`chaints.case.InputError` with a one-line message, which the CLI
+:class:`chaints.errors.InputError` with a one-line message, which the CLI
 turns into exit status 2.
 """
 
@@ -10,20 +10,32 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import h5py
 import numpy as np
 
-from chaints.case import UNITS, InputError
-from chaints.metrics import METRICS
+from chaints import casefile
+from chaints.errors import InputError
+from chaints.quantities import METRICS, PARAMETERS
 
 #: case-file datasets the figures use
-_CASE_ARRAYS = ("time", "nodes/position", "tip/position", "tip/velocity", "tip/acceleration",
-                "support/force", "energy/kinetic", "energy/gravity", "energy/axial",
-                "energy/bending", "energy/dissipated")
+_CASE_ARRAYS = (
+    "time",
+    "nodes/position",
+    "tip/position",
+    "tip/velocity",
+    "tip/acceleration",
+    "support/force",
+    "energy/kinetic",
+    "energy/gravity",
+    "energy/axial",
+    "energy/bending",
+    "energy/dissipated",
+)
 
 
 @dataclass
@@ -85,7 +97,9 @@ def _check_exists(path: Path) -> None:
     if not path.exists():
         raise InputError(f"{path}: no such file")
     if path.is_dir():
-        raise InputError(f"{path}: is a folder, expected a case file (.h5) or a sweep dataset (.nc)")
+        raise InputError(
+            f"{path}: is a folder, expected a case file (.h5) or a sweep dataset (.nc)"
+        )
 
 
 def kind_of(path: str | Path) -> str:
@@ -102,14 +116,14 @@ def kind_of(path: str | Path) -> str:
         if path.suffix == ".nc":  # netCDF classic (not HDF5-based)
             return "dataset"
         raise InputError(f"{path}: not an HDF5 case file nor a netCDF sweep dataset") from None
-    raise InputError(f"{path}: HDF5 file is neither a chaints case file (no /nodes, /metrics) "
-                     f"nor a netCDF sweep dataset")
+    raise InputError(
+        f"{path}: HDF5 file is neither a chaints case file (no /nodes, /metrics) "
+        f"nor a netCDF sweep dataset"
+    )
 
 
 def load_case(path: str | Path) -> CaseData:
     """Read one case file; InputError when it is missing, incomplete or not a case file."""
-    from chaints import casefile
-
     path = Path(path)
     if kind_of(path) != "case":
         raise InputError(f"{path}: is a sweep dataset; this figure needs case files (.h5)")
@@ -123,9 +137,15 @@ def load_case(path: str | Path) -> CaseData:
     if int(summary["attrs"].get("complete", 0)) != 1:
         raise InputError(f"{path}: case file is incomplete (still being written or interrupted)")
     params = dict(summary["attrs"])
-    return CaseData(path=path, arrays=arrays, params=params, metrics=summary["metrics"],
-                    status=str(summary["status"]), reason=str(summary["reason"]),
-                    attrs=summary["attrs"])
+    return CaseData(
+        path=path,
+        arrays=arrays,
+        params=params,
+        metrics=summary["metrics"],
+        status=str(summary["status"]),
+        reason=str(summary["reason"]),
+        attrs=summary["attrs"],
+    )
 
 
 def load_cases(paths: Sequence[str | Path], labels: Sequence[str] | None = None) -> list[CaseData]:
@@ -136,17 +156,17 @@ def load_cases(paths: Sequence[str | Path], labels: Sequence[str] | None = None)
     if labels:
         if len(labels) != len(cases):
             raise InputError(f"--label given {len(labels)} times for {len(cases)} inputs")
-        for c, lab in zip(cases, labels):
+        for c, lab in zip(cases, labels, strict=True):
             c.label = lab
     else:
-        for c, lab in zip(cases, case_labels(cases)):
+        for c, lab in zip(cases, case_labels(cases), strict=True):
             c.label = lab
     return cases
 
 
 def format_value(key: str, value: Any) -> str:
     """'opening = 0.045 m' style text for a case key or a metric."""
-    units = UNITS.get(key, METRICS.get(key, ("", "")))[0]
+    units = PARAMETERS.get(key, METRICS.get(key, ("", "")))[0]
     if isinstance(value, float):
         shown = f"{value:.4g}"
     else:
@@ -156,8 +176,18 @@ def format_value(key: str, value: Any) -> str:
 
 
 #: short symbols used in labels (paper notation)
-SYMBOLS = {"opening": "$d_o$", "n": "$n$", "n_elements": "NE", "length": "$L$", "mass": "$M$",
-           "gap": "$d_{max}$", "k_d": "$k_d$", "c_c": "$c_c$", "c_d": "$c_d$", "g": "$g$"}
+SYMBOLS = {
+    "opening": "$d_o$",
+    "n": "$n$",
+    "n_elements": "NE",
+    "length": "$L$",
+    "mass": "$M$",
+    "gap": "$d_{max}$",
+    "k_d": "$k_d$",
+    "c_c": "$c_c$",
+    "c_d": "$c_d$",
+    "g": "$g$",
+}
 
 
 def units_text(units: str) -> str:
@@ -167,7 +197,7 @@ def units_text(units: str) -> str:
     out = []
     for part in units.split():
         base = part.rstrip("-0123456789")
-        power = part[len(base):]
+        power = part[len(base) :]
         out.append(f"{base}$^{{{power}}}$" if power else base)
     return " ".join(out)
 
@@ -182,16 +212,24 @@ def case_labels(cases: Sequence[CaseData]) -> list[str]:
                 return [", ".join(format_value(k, v) for k, v in json.loads(coords).items())]
             except (ValueError, AttributeError):
                 pass
-        return [f"{c.path.stem} ({format_value('opening', c.params.get('opening'))})"
-                if "opening" in c.params else c.path.stem]
-    differing = [k for k in UNITS if k not in ("fps", "t_end", "max_wall", "max_steps")
-                 and len({repr(c.params.get(k)) for c in cases}) > 1]
+        return [
+            f"{c.path.stem} ({format_value('opening', c.params.get('opening'))})"
+            if "opening" in c.params
+            else c.path.stem
+        ]
+    differing = [
+        k
+        for k in PARAMETERS
+        if k not in ("fps", "t_end", "max_wall", "max_steps")
+        and len({repr(c.params.get(k)) for c in cases}) > 1
+    ]
     if not differing:
         return [c.path.stem for c in cases]
     return [", ".join(format_value(k, c.params.get(k)) for k in differing) for c in cases]
 
 
 # ---------------------------------------------------------------- sweep datasets
+
 
 def load_dataset(path: str | Path):
     """Open a sweep dataset (netCDF) as an :class:`xarray.Dataset`, loaded into memory."""
@@ -224,8 +262,10 @@ def select(ds, selections: dict[str, str] | None, path: str | Path = "dataset"):
     """Reduce ``ds`` with KEY=VALUE selections (nearest coordinate value)."""
     for key, text in (selections or {}).items():
         if key not in ds.dims:
-            raise InputError(f"{path}: --select {key}=...: dataset has no dimension '{key}' "
-                             f"(it has: {', '.join(map(str, ds.dims))})")
+            raise InputError(
+                f"{path}: --select {key}=...: dataset has no dimension '{key}' "
+                f"(it has: {', '.join(map(str, ds.dims))})"
+            )
         coord = ds[key]
         try:
             value: Any = float(text) if coord.dtype.kind in "fiu" else text
@@ -246,27 +286,40 @@ def attr_float(ds, key: str, default: float | None = None) -> float | None:
 
 #: short axis texts for the keys and metrics most often plotted (long_name otherwise)
 SHORT = {
-    "fall_ratio": "fall ratio $t_{fall}/t_{ff}$", "t_fall": "fall time $t_{fall}$",
-    "t_vmax": "time of peak tip speed", "v_tip_max": "peak tip speed",
-    "tension_max": "peak support force $|F_O|$", "tension_ratio": "peak $|F_O|/(Mg)$",
-    "whip_duration": "whip duration $t_{fall}-t_{vmax}$", "a_tip_max": "peak tip acceleration",
-    "lead_over_free_fall": "lead over free fall / L", "rebound_height": "rebound height",
-    "dissipated_fraction": "dissipated fraction at $t_{fall}$", "energy_error": "energy closure error",
-    "y_tip_min": "lowest tip height", "opening": "opening $d_o$", "n": "dissipation exponent $n$",
-    "n_elements": "number of elements NE", "gap": "gap $d_{max}$", "length": "length $L$",
-    "k_d": "axial dashpot $k_d$", "c_c": "bending stiffness $c_c$", "c_d": "rotational dashpot $c_d$",
+    "fall_ratio": "fall ratio $t_{fall}/t_{ff}$",
+    "t_fall": "fall time $t_{fall}$",
+    "t_vmax": "time of peak tip speed",
+    "v_tip_max": "peak tip speed",
+    "tension_max": "peak support force $|F_O|$",
+    "tension_ratio": "peak $|F_O|/(Mg)$",
+    "whip_duration": "whip duration $t_{fall}-t_{vmax}$",
+    "a_tip_max": "peak tip acceleration",
+    "lead_over_free_fall": "lead over free fall / L",
+    "rebound_height": "rebound height",
+    "dissipated_fraction": "dissipated fraction at $t_{fall}$",
+    "energy_error": "energy closure error",
+    "y_tip_min": "lowest tip height",
+    "opening": "opening $d_o$",
+    "n": "dissipation exponent $n$",
+    "n_elements": "number of elements NE",
+    "gap": "gap $d_{max}$",
+    "length": "length $L$",
+    "k_d": "axial dashpot $k_d$",
+    "c_c": "bending stiffness $c_c$",
+    "c_d": "rotational dashpot $c_d$",
 }
 
 
 def axis_label(ds_or_da, key: str) -> str:
     """'short name [units]' for a coordinate or variable, falling back on long_name."""
-    obj = ds_or_da[key] if key in getattr(ds_or_da, "coords", {}) or key in getattr(ds_or_da, "data_vars", {}) else None
+    known = key in getattr(ds_or_da, "coords", {}) or key in getattr(ds_or_da, "data_vars", {})
+    obj = ds_or_da[key] if known else None
     units = None
     long_name = None
     if obj is not None:
         units = obj.attrs.get("units")
         long_name = obj.attrs.get("long_name")
-    table = UNITS.get(key) or METRICS.get(key) or ("", key)
+    table = PARAMETERS.get(key) or METRICS.get(key) or ("", key)
     units = table[0] if units is None else units
     long_name = SHORT.get(key) or long_name or table[1] or key
     u = units_text(str(units))

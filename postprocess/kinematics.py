@@ -19,8 +19,8 @@ linear within +-5 g and logarithmic beyond, because the whip's acceleration
 (thousands of g over a fraction of a millisecond) would otherwise flatten
 the unfolding, where the tip accelerates at a few g.
 
-Phase shading (MODEL.md, 'Phases'; paper section 4), from the case file's
-``/metrics``:
+Phase shading (docs/model.md, 'Phases and what to measure'; paper section
+4), from the case file's ``/metrics``:
 
 * unfolding   0 <= t < t_vmax            (from release while the tip falls;
                                            white, no shading)
@@ -37,16 +37,20 @@ t_fall is marked by a vertical line in that case's line style instead.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import savgol_filter
 
-from chaints.case import InputError
+from chaints.errors import InputError
 
 from . import style
 from .io import CaseData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_WINDOW = 11  # frames: 5.5 ms at the paper's 2000 fps
 DEFAULT_ORDER = 3
@@ -58,12 +62,13 @@ def _decade_above(x: float) -> float:
     x = max(float(x), ACC_LINEAR)
     e = math.floor(math.log10(x))
     for m in (1, 2, 5, 10):
-        if m * 10 ** e >= x:
-            return m * 10 ** e
+        if m * 10**e >= x:
+            return m * 10**e
     return 10 ** (e + 1)
 
 
 # ---------------------------------------------------------------- phases
+
 
 def phases(case: CaseData) -> list[tuple[str, float, float]]:
     """(name, start, end) of the phases present in the record, per the module docstring."""
@@ -90,17 +95,28 @@ def shade_phases(ax, case: CaseData, scale: float = 1.0, labels: bool = True) ->
         for name, a, b in phases(case):
             if name == "whipping":
                 continue  # too narrow to label in place; named in the legend text below
-            ax.text((a + b) / 2 * scale, 0.98, name, transform=ax.get_xaxis_transform(),
-                    ha="center", va="top", fontsize=8, color="#444444")
+            ax.text(
+                (a + b) / 2 * scale,
+                0.98,
+                name,
+                transform=ax.get_xaxis_transform(),
+                ha="center",
+                va="top",
+                fontsize=8,
+                color="#444444",
+            )
 
 
 def phase_note(case: CaseData) -> str:
     t_vmax, t_fall = case.metric("t_vmax"), case.metric("t_fall")
-    return (f"shaded: whipping {t_vmax * 1e3:.1f}–{t_fall * 1e3:.1f} ms (dark), "
-            f"rebounding > {t_fall * 1e3:.1f} ms (light)")
+    return (
+        f"shaded: whipping {t_vmax * 1e3:.1f}–{t_fall * 1e3:.1f} ms (dark), "
+        f"rebounding > {t_fall * 1e3:.1f} ms (light)"
+    )
 
 
 # ---------------------------------------------------------------- Savitzky-Golay
+
 
 def frame_interval(t: np.ndarray) -> float:
     """The constant frame interval of ``t``; InputError if frames are not evenly spaced."""
@@ -113,8 +129,9 @@ def frame_interval(t: np.ndarray) -> float:
     return delta
 
 
-def savgol_derivatives(t: np.ndarray, y: np.ndarray, window: int = DEFAULT_WINDOW,
-                       order: int = DEFAULT_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def savgol_derivatives(
+    t: np.ndarray, y: np.ndarray, window: int = DEFAULT_WINDOW, order: int = DEFAULT_ORDER
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smoothed y, dy/dt and d2y/dt2 at the frames (``savgol_filter``, delta = frame interval).
 
     The filter fits a polynomial of degree ``order`` over ``window`` frames
@@ -141,8 +158,15 @@ def savgol_derivatives(t: np.ndarray, y: np.ndarray, window: int = DEFAULT_WINDO
 
 # ---------------------------------------------------------------- figure
 
-def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFAULT_WINDOW,
-         sg_order: int = DEFAULT_ORDER, solver: bool | None = None, **_) -> Path:
+
+def figure(
+    cases: Sequence[CaseData],
+    *,
+    sg_window: int = DEFAULT_WINDOW,
+    sg_order: int = DEFAULT_ORDER,
+    solver: bool | None = None,
+    **_,
+) -> Figure:
     """Figs. 10-13: the four kinematic panels for one or several cases.
 
     ``solver`` (overlay the solver's own values) defaults to True for one case
@@ -166,8 +190,8 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
         tau = np.linspace(0, tau_max, 200)
         tt = np.linspace(0, t_max, 200)
         ff = dict(color="#777777", linestyle=(0, (2, 2)), linewidth=1.2, label="free fall")
-        ax_a.plot(tau, -tau ** 2, **ff)
-        ax_b.plot(tt, -0.5 * c0.g * tt ** 2 / c0.length, **ff)
+        ax_a.plot(tau, -(tau**2), **ff)
+        ax_b.plot(tt, -0.5 * c0.g * tt**2 / c0.length, **ff)
         ax_c.plot(tt, -c0.g * tt, **ff)
         ax_d.axhline(-1.0, **ff)
 
@@ -183,18 +207,25 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
             ax_b.plot(t, y / L, label=c.label, **s)
             ax_c.plot(t, v, label="Savitzky–Golay" if single else c.label, **s)
             ax_d.plot(t, a / g, **s)
-            acc_range = [min(acc_range[0], float(np.min(a / g))), max(acc_range[1], float(np.max(a / g)))]
+            acc_range = [
+                min(acc_range[0], float(np.min(a / g))),
+                max(acc_range[1], float(np.max(a / g))),
+            ]
             if solver:
                 thin = dict(color=s["color"], linestyle="-", linewidth=0.6, alpha=0.6)
                 ax_c.plot(t, c["tip/velocity"][:, 1], label="solver", **thin)
                 a_solver = c["tip/acceleration"][:, 1] / g
                 ax_d.plot(t, a_solver, **thin)
-                i = int(np.argmax(np.abs(a_solver)))
-                solver_peaks.append((c.label, a_solver[i], t[i]))
+                solver_peaks.append(a_solver[int(np.argmax(np.abs(a_solver)))])
             if not single and not math.isnan(c.metric("t_fall")):
                 for ax, scale in ((ax_a, 1 / c.t_ff), (ax_b, 1), (ax_c, 1), (ax_d, 1)):
-                    ax.axvline(c.metric("t_fall") * scale, color=s["color"], linestyle=s["linestyle"],
-                               linewidth=0.8, alpha=0.7)
+                    ax.axvline(
+                        c.metric("t_fall") * scale,
+                        color=s["color"],
+                        linestyle=s["linestyle"],
+                        linewidth=0.8,
+                        alpha=0.7,
+                    )
         if single:
             shade_phases(ax_a, c0, scale=1 / c0.t_ff)
             for ax in (ax_b, ax_c, ax_d):
@@ -203,7 +234,7 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
         # symmetric-log scale: linear within +-ACC_LINEAR g (the unfolding, where the tip
         # accelerates faster than g), logarithmic beyond (the whip's thousands of g)
         lo, hi = acc_range
-        for lab, peak, tp in solver_peaks:
+        for peak in solver_peaks:
             lo, hi = min(lo, peak), max(hi, peak)
         ax_d.set_yscale("symlog", linthresh=ACC_LINEAR, linscale=1.5)
         ylo, yhi = -_decade_above(-lo), _decade_above(hi)
@@ -214,22 +245,45 @@ def plot(cases: Sequence[CaseData], output: str | Path, *, sg_window: int = DEFA
         ax_d.yaxis.set_major_locator(FixedLocator(ticks))
         ax_d.yaxis.set_minor_locator(NullLocator())
         ax_d.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}".replace("-", "\u2212")))
-        ax_a.set(xlabel="normalised time $t/\\sqrt{2L/g}$ [–]", ylabel="tip height $y/L$ [–]",
-                 title="(a) tip height vs. free fall", xlim=(0, tau_max))
-        ax_b.set(xlabel="time $t$ [s]", ylabel="tip height $y/L$ [–]", title="(b) tip height",
-                 xlim=(0, t_max))
-        ax_c.set(xlabel="time $t$ [s]", ylabel="vertical velocity $\\dot y$ [m s$^{-1}$]",
-                 title="(c) vertical velocity", xlim=(0, t_max))
-        ax_d.set(xlabel="time $t$ [s]", ylabel="vertical acceleration $\\ddot y/g$ [–]",
-                 title="(d) vertical acceleration (linear within ±5, log beyond)", xlim=(0, t_max))
+        ax_a.set(
+            xlabel="normalised time $t/\\sqrt{2L/g}$ [–]",
+            ylabel="tip height $y/L$ [–]",
+            title="(a) tip height vs. free fall",
+            xlim=(0, tau_max),
+        )
+        ax_b.set(
+            xlabel="time $t$ [s]",
+            ylabel="tip height $y/L$ [–]",
+            title="(b) tip height",
+            xlim=(0, t_max),
+        )
+        ax_c.set(
+            xlabel="time $t$ [s]",
+            ylabel="vertical velocity $\\dot y$ [m s$^{-1}$]",
+            title="(c) vertical velocity",
+            xlim=(0, t_max),
+        )
+        ax_d.set(
+            xlabel="time $t$ [s]",
+            ylabel="vertical acceleration $\\ddot y/g$ [–]",
+            title="(d) vertical acceleration (linear within ±5, log beyond)",
+            xlim=(0, t_max),
+        )
         ax_a.legend(loc="lower left")
         if single:
             ax_c.legend(loc="lower right")
-        note = (f"velocity, acceleration: Savitzky–Golay on the frames, window {sg_window} frames, "
-                f"order {sg_order}" + ("; thin lines: the solver's own values" if solver else ""))
+        note = (
+            f"velocity, acceleration: Savitzky–Golay on the frames, window {sg_window} frames, "
+            f"order {sg_order}" + ("; thin lines: the solver's own values" if solver else "")
+        )
         if single:
             note += "\n" + phase_note(c0)
         else:
             note += "; vertical lines: each case's $t_{fall}$"
         fig.suptitle(note, fontsize=8, y=-0.01, va="top")
-        return style.save(fig, output)
+    return fig
+
+
+def plot(cases: Sequence[CaseData], output: str | Path, **options) -> Path:
+    """Write :func:`figure` to ``output``."""
+    return style.save(figure(cases, **options), output)

@@ -39,26 +39,46 @@ def steps(np_: int) -> list[list[str]]:
     return [
         chaints + ["run", "studies/paper_T2.yaml", "-o", f"{DATA}/paper_T2.h5"],
         mpi + chaints + ["sweep", "studies/n_sweep.yaml", "-o", f"{DATA}/n_sweep", "--no-progress"],
-        chaints + ["plot", "kinematics", f"{DATA}/paper_T2.h5", "-o", "docs/figures/t2_kinematics.png"],
-        chaints + ["plot", "map", f"{DATA}/n_sweep/n_sweep.nc", "--x", "opening", "--y", "n",
-                   "-o", "docs/figures/n_sweep_map.png"],
+        chaints
+        + ["plot", "kinematics", f"{DATA}/paper_T2.h5", "-o", "docs/figures/t2_kinematics.png"],
+        chaints
+        + [
+            "plot",
+            "map",
+            f"{DATA}/n_sweep/n_sweep.nc",
+            "--x",
+            "opening",
+            "--y",
+            "n",
+            "-o",
+            "docs/figures/n_sweep_map.png",
+        ],
     ]
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m postprocess.readme_figures",
-                                description=__doc__.splitlines()[0])
-    p.add_argument("--np", type=int, default=1, dest="np_",
-                   help="MPI ranks for the sweep (default 1: no mpiexec)")
+    p = argparse.ArgumentParser(
+        prog="python -m postprocess.readme_figures", description=__doc__.splitlines()[0]
+    )
+    p.add_argument(
+        "--np",
+        type=int,
+        default=1,
+        dest="np_",
+        help="MPI ranks for the sweep (default 1: no mpiexec)",
+    )
     args = p.parse_args(argv)
     for cmd in steps(args.np_):
-        shown = " ".join(shlex.quote(c) for c in cmd).replace(f"{sys.executable} -m chaints.cli", "chaints")
+        shown = " ".join(shlex.quote(c) for c in cmd)
+        shown = shown.replace(f"{sys.executable} -m chaints.cli", "chaints")
         shown = shown.replace(str(Path(sys.executable).parent) + "/", "")
         print(f"$ {shown}", flush=True)
         rc = subprocess.call(cmd, cwd=ROOT)
         if rc == 1 and "sweep" in cmd:  # some cases failed: the map shows them hatched
-            print("readme_figures: some sweep cases failed; they are hatched in the map",
-                  file=sys.stderr)
+            print(
+                "readme_figures: some sweep cases failed; they are hatched in the map",
+                file=sys.stderr,
+            )
             continue
         if rc != 0:
             print(f"readme_figures: step failed with exit status {rc}", file=sys.stderr)

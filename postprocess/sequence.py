@@ -10,15 +10,19 @@ frames evenly spaced over the whole record.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from chaints.case import InputError
+from chaints.errors import InputError
 
 from . import style
 from .io import CaseData
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DEFAULT_PANELS = 8
 
@@ -36,8 +40,10 @@ def frame_indices(t: np.ndarray, times_ms: Sequence[float] | None, panels: int) 
     return [int(round(x)) for x in np.linspace(0, len(t) - 1, panels)]
 
 
-def plot(case: CaseData, output: str | Path, *, times_ms: Sequence[float] | None = None,
-         panels: int = DEFAULT_PANELS, **_) -> Path:
+def figure(
+    case: CaseData, *, times_ms: Sequence[float] | None = None, panels: int = DEFAULT_PANELS, **_
+) -> Figure:
+    """Figs. 8, 9, 15: one panel per frame of :func:`frame_indices`."""
     import matplotlib.pyplot as plt
 
     t = case.time
@@ -54,15 +60,35 @@ def plot(case: CaseData, output: str | Path, *, times_ms: Sequence[float] | None
     n = len(idx)
     panel_w = max(0.55, 5.2 * width / height)  # inches per panel at 5.2 in of height
     with style.figure_style():
-        fig, axes = plt.subplots(1, n, figsize=(min(panel_w * n + 1.0, 16), 6.0), sharey=True,
-                                 squeeze=False, constrained_layout=True)
-        for k, (ax, i) in enumerate(zip(axes[0], idx)):
+        fig, axes = plt.subplots(
+            1,
+            n,
+            figsize=(min(panel_w * n + 1.0, 16), 6.0),
+            sharey=True,
+            squeeze=False,
+            constrained_layout=True,
+        )
+        for ax, i in zip(axes[0], idx, strict=True):
             ax.axvline(0.0, color="#555555", linestyle=":", linewidth=1.0)
             ax.axvline(d_o, color="#555555", linestyle=":", linewidth=1.0)
             ax.axvline(d_o / 2, color="#555555", linestyle="-.", linewidth=0.8)
-            ax.plot(pos[i, :, 0], pos[i, :, 1], color="black", linestyle="-", linewidth=1.4, solid_capstyle="round")
-            ax.plot(pos[i, -1, 0], pos[i, -1, 1], "o", color="black", markersize=4,
-                    markerfacecolor="white", markeredgewidth=1.2)
+            ax.plot(
+                pos[i, :, 0],
+                pos[i, :, 1],
+                color="black",
+                linestyle="-",
+                linewidth=1.4,
+                solid_capstyle="round",
+            )
+            ax.plot(
+                pos[i, -1, 0],
+                pos[i, -1, 1],
+                "o",
+                color="black",
+                markersize=4,
+                markerfacecolor="white",
+                markeredgewidth=1.2,
+            )
             ax.plot(0, 0, marker=(3, 0, 180), color="black", markersize=6)
             ax.set_title(f"{t[i] * 1e3:.0f} ms")
             ax.set_xlim(*xlim)
@@ -72,7 +98,15 @@ def plot(case: CaseData, output: str | Path, *, times_ms: Sequence[float] | None
             ax.tick_params(axis="x", labelrotation=90, labelsize=7.5)
             ax.set_xlabel("x [m]", fontsize=8.5)
         axes[0][0].set_ylabel("y [m]")
-        fig.suptitle(f"{case.label}: unfolding sequence\n"
-                     f"dotted: x = 0 and x = $d_o$ = {d_o * 1e3:.0f} mm; dash-dotted: $d_o/2$; "
-                     f"open circle: tip P", fontsize=10)
-        return style.save(fig, output)
+        fig.suptitle(
+            f"{case.label}: unfolding sequence\n"
+            f"dotted: x = 0 and x = $d_o$ = {d_o * 1e3:.0f} mm; dash-dotted: $d_o/2$; "
+            f"open circle: tip P",
+            fontsize=10,
+        )
+    return fig
+
+
+def plot(case: CaseData, output: str | Path, **options) -> Path:
+    """Write :func:`figure` to ``output``."""
+    return style.save(figure(case, **options), output)

@@ -9,9 +9,9 @@ differs. Heat maps use ``cividis``, which is monotonic in lightness.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 import matplotlib
 
@@ -69,9 +69,14 @@ def figure_style() -> Iterator[None]:
 
 
 def save(fig, output: str | Path) -> Path:
-    """Write ``fig`` (PNG unless the suffix says otherwise), close it and return the path."""
+    """Write ``fig`` (PNG unless the suffix says otherwise), close it and return the path.
+
+    Saved in :func:`figure_style`: the ``savefig.*`` settings and the ticks made when
+    drawing take it from there.
+    """
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output)
+    with figure_style():
+        fig.savefig(output)
     plt.close(fig)
     return output

@@ -32,7 +32,9 @@ def env() -> dict:
     return e
 
 
-def chaints(*args, ranks: int | None = None, timeout: float = 300, **kw) -> subprocess.CompletedProcess:
+def chaints(
+    *args, ranks: int | None = None, timeout: float = 300, **kw
+) -> subprocess.CompletedProcess:
     cmd = [CHAINTS, *map(str, args)]
     if ranks is not None:
         cmd = [MPIEXEC, "-n", str(ranks), *cmd]

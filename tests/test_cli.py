@@ -9,17 +9,29 @@ SMALL = "n_elements: 20\nt_end: 0.6\nstop_after_fall: 0.005\nfps: 500\n"
 
 BAD = [
     ("unknown key", "lenght: 1.5\n", "key 'lenght': unknown key"),
-    ("wrong type", "n_elements: 10.5\n", "key 'n_elements': value 10.5 is not allowed: input should be a valid integer"),
+    (
+        "wrong type",
+        "n_elements: 10.5\n",
+        "key 'n_elements': value 10.5 is not allowed: input should be a valid integer",
+    ),
     ("string for a number", "mass: heavy\n", "key 'mass': value 'heavy' is not allowed"),
     ("zero length", "length: 0\n", "key 'length': value 0 is not allowed: must be > 0"),
     ("negative mass", "mass: -0.031\n", "key 'mass': value -0.031 is not allowed: must be > 0"),
     ("n above 1", "n: 1.5\n", "key 'n': value 1.5 is not allowed: must be <= 1"),
     ("n below 0", "n: -0.1\n", "key 'n': value -0.1 is not allowed: must be >= 0"),
-    ("opening not below L", "opening: 1.6\n", "opening: value 1.6 is not allowed: must be in (0, length)"),
+    (
+        "opening not below L",
+        "opening: 1.6\n",
+        "opening: value 1.6 is not allowed: must be in (0, length)",
+    ),
     ("opening zero", "opening: 0.0\n", "key 'opening': value 0.0 is not allowed: must be > 0"),
     ("gap too large", "gap: 0.02\n", "gap: value 0.02 is not allowed: must be in [0, l0)"),
     ("negative gap", "gap: -1e-3\n", "key 'gap': value -0.001 is not allowed: must be >= 0"),
-    ("unknown law", "axial_law: cubic\n", "key 'axial_law': value 'cubic' is not allowed: must be one of 'linear' or 'stiffening'"),
+    (
+        "unknown law",
+        "axial_law: cubic\n",
+        "key 'axial_law': value 'cubic' is not allowed: must be one of 'linear' or 'stiffening'",
+    ),
     ("yaml syntax", "n: [0.5\n", "YAML syntax error at line"),
     ("not a mapping", "- 1\n- 2\n", "expected a mapping"),
 ]
@@ -48,12 +60,14 @@ def test_missing_file(tmp_path, chaints_exe):
 
 def test_floats_without_a_dot_are_floats(tmp_path):
     from chaints.case import load_case
+
     case = tmp_path / "c.yaml"
     case.write_text("eps: 1e-3\nk_c: 5e5\n")
     c = load_case(case)
     assert c.eps == 1e-3 and c.k_c == 5e5
 
 
+@pytest.mark.petsc
 def test_json_metrics_and_petsc_options(tmp_path, chaints_exe):
     case = tmp_path / "small.yaml"
     case.write_text(SMALL)
@@ -71,6 +85,7 @@ def test_json_metrics_and_petsc_options(tmp_path, chaints_exe):
     assert "case failed" in r.stderr
 
 
+@pytest.mark.petsc
 def test_summary_output(tmp_path, chaints_exe):
     case = tmp_path / "small.yaml"
     case.write_text(SMALL)

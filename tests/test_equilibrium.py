@@ -1,4 +1,4 @@
-"""The initial U: static residual and MODEL.md's reference shape."""
+"""The initial U: static residual and the reference shape of docs/model.md ("Initial state")."""
 
 import numpy as np
 import pytest
@@ -7,16 +7,23 @@ from chaints import model
 from chaints.case import Case
 from chaints.equilibrium import RESIDUAL_TOL, EquilibriumError, initial_guess, solve_equilibrium
 
+pytestmark = pytest.mark.petsc
+
 
 def residual(case, X):
     f = np.zeros_like(X)
-    model.total_forces(X, np.zeros_like(X), model.pack(case.model_params()),
-                       model.lumped_masses(case.mass, case.n_elements), f)
+    model.total_forces(
+        X,
+        np.zeros_like(X),
+        model.pack(case.model_params()),
+        model.lumped_masses(case.mass, case.n_elements),
+        f,
+    )
     return np.abs(f[1:-1]).max()
 
 
 def test_reference_shape_for_t2():
-    """MODEL.md: d_o = 0.045 m, NE = 100 -> lowest node near -0.736 m, loop x in [-0.018, 0.063]."""
+    """docs/model.md: d_o = 0.045 m, NE = 100 -> lowest node near -0.736 m, x in [-0.018, 0.063]."""
     case = Case()
     X, info = solve_equilibrium(case)
     assert residual(case, X) <= RESIDUAL_TOL
@@ -28,8 +35,16 @@ def test_reference_shape_for_t2():
     assert info["full"]["residual"] <= RESIDUAL_TOL
 
 
-@pytest.mark.parametrize("kw", [dict(opening=0.128), dict(opening=1.0), dict(n_elements=40, gap=0.0),
-                                dict(c_c=1e-6, gap=0.0, opening=0.02), dict(axial_law="linear")])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(opening=0.128),
+        dict(opening=1.0),
+        dict(n_elements=40, gap=0.0),
+        dict(c_c=1e-6, gap=0.0, opening=0.02),
+        dict(axial_law="linear"),
+    ],
+)
 def test_residual_below_tolerance(kw):
     case = Case(**kw)
     X, _ = solve_equilibrium(case)
@@ -37,7 +52,9 @@ def test_residual_below_tolerance(kw):
     # statics: the support forces carry the weight
     f = np.zeros_like(X)
     model.internal_forces(X, np.zeros_like(X), model.pack(case.model_params()), f)
-    assert -(f[0, 1] + f[-1, 1]) == pytest.approx(case.mass * case.g * (1 - 1 / case.n_elements), rel=1e-6)
+    assert -(f[0, 1] + f[-1, 1]) == pytest.approx(
+        case.mass * case.g * (1 - 1 / case.n_elements), rel=1e-6
+    )
 
 
 def test_guess_is_on_the_chain_length():
@@ -51,11 +68,14 @@ def test_guess_is_on_the_chain_length():
 def test_clear_error_when_it_cannot_converge():
     # the equilibrium solvers get one step each: no way to reach 1e-8 N
     from petsc4py import PETSc
+
     opts = PETSc.Options()
     opts["eq_snes_max_it"] = 1
     opts["eq_ts_max_steps"] = 1
     try:
-        with pytest.raises(EquilibriumError, match="static equilibrium not found: newtonls.*pseudo"):
+        with pytest.raises(
+            EquilibriumError, match="static equilibrium not found: newtonls.*pseudo"
+        ):
             solve_equilibrium(Case(n_elements=30))
     finally:
         opts.delValue("eq_snes_max_it")

@@ -8,7 +8,7 @@ from chaints.case import Case
 
 NE = 8
 LAWS = [
-    dict(),                                   # gap, stiffening, n = 1
+    dict(),  # gap, stiffening, n = 1
     dict(gap=0.0),
     dict(axial_law="linear"),
     dict(axial_law="linear", gap=0.0),
@@ -41,8 +41,8 @@ def assembled(case: Case, X, V):
     n = 2 * (case.n_elements + 1)
     Jx, Jv = np.zeros((n, n)), np.zeros((n, n))
     for b in range(nb):
-        Jx[2 * r[b]:2 * r[b] + 2, 2 * c[b]:2 * c[b] + 2] += Kx[b]
-        Jv[2 * r[b]:2 * r[b] + 2, 2 * c[b]:2 * c[b] + 2] += Kv[b]
+        Jx[2 * r[b] : 2 * r[b] + 2, 2 * c[b] : 2 * c[b] + 2] += Kx[b]
+        Jv[2 * r[b] : 2 * r[b] + 2, 2 * c[b] : 2 * c[b] + 2] += Kv[b]
     return Jx, Jv
 
 
@@ -63,7 +63,9 @@ def central_difference(fun, Z, h):
     return J
 
 
-@pytest.mark.parametrize("law", LAWS, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()) or "default")
+@pytest.mark.parametrize(
+    "law", LAWS, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()) or "default"
+)
 @pytest.mark.parametrize("seed", [0, 1])
 def test_jacobian_matches_finite_differences(law, seed):
     case = Case(n_elements=NE, **law)
@@ -79,11 +81,12 @@ def test_jacobian_matches_finite_differences(law, seed):
 
 def test_jacobian_blocks_vanish_outside_the_band():
     r, c = model.block_pattern(50)
-    assert np.abs(r - c).max() == 2          # bending couples i-1 with i+1
+    assert np.abs(r - c).max() == 2  # bending couples i-1 with i+1
 
 
-@pytest.mark.parametrize("law", [dict(), dict(gap=0.0), dict(axial_law="linear"),
-                                 dict(axial_law="linear", gap=0.0)])
+@pytest.mark.parametrize(
+    "law", [dict(), dict(gap=0.0), dict(axial_law="linear"), dict(axial_law="linear", gap=0.0)]
+)
 def test_conservative_forces_are_minus_gradient_of_potential(law):
     case = Case(n_elements=NE, k_d=0.0, c_d=0.0, **law)
     X, _ = random_chain(case, 3)
@@ -96,8 +99,12 @@ def test_conservative_forces_are_minus_gradient_of_potential(law):
         return e["gravity"] + e["axial"] + e["bending"]
 
     h = 1e-7 * case.length / NE
-    grad = np.array([(potential(X.ravel() + h * ek) - potential(X.ravel() - h * ek)) / (2 * h)
-                     for ek in np.eye(X.size)])
+    grad = np.array(
+        [
+            (potential(X.ravel() + h * ek) - potential(X.ravel() - h * ek)) / (2 * h)
+            for ek in np.eye(X.size)
+        ]
+    )
     f = forces(case, X, V)
     assert np.abs(f + grad).max() <= 1e-5 * np.abs(f).max()
 
@@ -115,7 +122,12 @@ def test_axial_energy_matches_closed_form_far_from_the_gap():
 
 def test_power_law_dashpot_limits():
     """n = 1 is viscous exactly; n = 0 tends to Coulomb: |N_d| -> k_d for |rate| >> eps."""
-    for n, rate, expected in [(1.0, 0.37, 0.37), (0.0, 0.37, 1.0), (0.0, -2.0, -1.0), (0.5, 0.25, 0.5)]:
+    for n, rate, expected in [
+        (1.0, 0.37, 0.37),
+        (0.0, 0.37, 1.0),
+        (0.0, -2.0, -1.0),
+        (0.5, 0.25, 0.5),
+    ]:
         # regularisation error of S_n: about eps^2 / (2 z^2) = 4e-6 at z = 0.37
         case = Case(n_elements=100, n=n, c_d=0.0)
         p = model.pack(case.model_params())

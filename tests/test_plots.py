@@ -1,10 +1,17 @@
-"""Figures (issue 5): every plot kind on the smoke study's outputs, the Savitzky-Golay
-derivatives against analytic trajectories, and bad inputs -> exit status 2.
+"""Figures (issues 5 and 11): what each plot kind draws, compared with its input's numbers.
 
-Inputs are made once per session in a temporary folder: the real sweep of
-``studies/smoke.yaml`` (4 cheap cases, a few seconds) gives the case files and
-the dataset; a 2-case sweep over n_elements (12, 24) gives the convergence
-dataset.
+Most inputs are synthetic (:mod:`synthetic`: case files and sweep datasets
+whose content is a formula; no PETSc). Each figure is built by its module's
+figure function, or captured as the ``chaints plot`` command saves it, and
+the data of its artists (lines, filled areas, images, shaded spans, texts and
+labels that carry meaning) are compared with values computed here from the
+formulas. The Savitzky-Golay derivatives are checked against analytic
+trajectories and bad inputs against exit status 2 with one line.
+
+The tests marked ``petsc`` run each kind end to end through the command on
+the real sweep of ``studies/smoke.yaml`` (4 cheap cases, a few seconds; a
+2-case sweep over n_elements for convergence), with one check of the
+plotted data against the file.
 """
 
 from __future__ import annotations
@@ -15,147 +22,675 @@ import sys
 import textwrap
 from pathlib import Path
 
+import h5py
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import xarray as xr
+from matplotlib.colors import to_hex
+from numpy.testing import assert_allclose, assert_array_equal
+from PIL import Image
+from scipy.integrate import quad
+from scipy.signal import savgol_filter
 
-from chaints.case import InputError
 from chaints.cli import main
+from chaints.errors import InputError
+from postprocess import energy, freefall, io, kinematics, maps, sequence, style, support
+
+import synthetic
 
 ROOT = Path(__file__).resolve().parent.parent
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+WHIPPING, REBOUNDING = "#bbbbbb", "#e6e6e6"  # phase shades (postprocess.style.PHASE_SHADES)
+OPENINGS = (0.045, 0.087, 0.128, 0.2)
+LABELS = ["$d_o$ = 0.045 m", "$d_o$ = 0.087 m", "$d_o$ = 0.128 m", "$d_o$ = 0.2 m"]
 
 
-def _sweep(study: Path, out: Path) -> Path:
-    cmd = [sys.executable, "-m", "chaints.cli", "sweep", str(study), "-o", str(out), "--no-progress"]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    assert res.returncode == 0, res.stderr + res.stdout
-    (nc,) = out.glob("*.nc")
-    return nc
+# ------------------------------------------------------------------ helpers
 
 
-@pytest.fixture(scope="session")
-def smoke(tmp_path_factory):
-    """(dataset, {(n, opening): case file}) of studies/smoke.yaml, swept into tmp."""
-    import xarray as xr
-
-    out = tmp_path_factory.mktemp("smoke")
-    nc = _sweep(ROOT / "studies" / "smoke.yaml", out)
-    with xr.open_dataset(nc) as ds:
-        files = {}
-        for n in ds["n"].values:
-            for d in ds["opening"].values:
-                name = str(ds["case_file"].sel(n=n, opening=d).values)
-                files[(float(n), float(d))] = out / name
-    assert all(p.exists() for p in files.values())
-    return nc, files
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
 
 
-@pytest.fixture(scope="session")
-def ne_dataset(tmp_path_factory):
-    """A dataset swept over n_elements, for the convergence figure."""
-    d = tmp_path_factory.mktemp("ne")
-    study = d / "ne.yaml"
-    study.write_text(textwrap.dedent("""\
-        title: test convergence sweep
-        base: {t_end: 0.6, stop_after_fall: 0.02, fps: 500}
-        sweep:
-          n_elements: [12, 24]
-        """))
-    return _sweep(study, d / "out")
+@pytest.fixture
+def saved(monkeypatch):
+    """The figures ``chaints plot`` writes through :func:`postprocess.style.save`, in order."""
+    figures = []
+    real = style.save
 
+    def save(fig, output):
+        figures.append(fig)
+        return real(fig, output)
 
-def _png_ok(path: Path) -> None:
-    data = Path(path).read_bytes()
-    assert data[:8] == PNG_MAGIC, f"{path} is not a PNG"
-    assert len(data) > 5000, f"{path} is suspiciously small ({len(data)} bytes)"
-    from PIL import Image
-
-    with Image.open(path) as im:
-        w, h = im.size
-        assert w > 200 and h > 200
-        assert np.unique(np.asarray(im.convert("L"))).size > 2  # not blank
+    monkeypatch.setattr(style, "save", save)
+    return figures
 
 
 def _plot(*args) -> int:
     return main(["plot", *map(str, args)])
 
 
-# ------------------------------------------------------------------ each kind
+def xy(line) -> np.ndarray:
+    return np.asarray(line.get_xydata(), dtype=float)
 
 
-def test_sequence(smoke, tmp_path):
-    f = smoke[1][(1.0, 0.045)]
-    assert _plot("sequence", f, "-o", tmp_path / "seq.png") == 0
-    _png_ok(tmp_path / "seq.png")
-    assert _plot("sequence", f, "--times-ms", "0,100,300,450", "-o", tmp_path / "seq2.png") == 0
-    _png_ok(tmp_path / "seq2.png")
+def assert_line(line, x, y, rtol=1e-12, atol=0.0) -> None:
+    """``line`` is the curve (x, y), point by point (NaN where y is NaN)."""
+    d = xy(line)
+    assert d.shape == (len(x), 2), (d.shape, len(x))
+    assert_allclose(d[:, 0], x, rtol=rtol, atol=atol)
+    assert_allclose(d[:, 1], y, rtol=rtol, atol=atol)
 
 
-def test_kinematics_one_and_several(smoke, tmp_path):
-    files = smoke[1]
-    assert _plot("kinematics", files[(1.0, 0.045)], "-o", tmp_path / "k1.png") == 0
-    _png_ok(tmp_path / "k1.png")
-    assert _plot("kinematics", *files.values(), "--sg-window", "7", "--sg-order", "2",
-                 "-o", tmp_path / "k4.png") == 0
-    _png_ok(tmp_path / "k4.png")
+def labelled(ax) -> dict:
+    """Lines of ``ax`` by legend label (unlabelled lines left out)."""
+    return {ln.get_label(): ln for ln in ax.lines if not ln.get_label().startswith("_")}
 
 
-def test_freefall_from_cases_and_dataset(smoke, tmp_path):
-    nc, files = smoke
-    assert _plot("freefall", *files.values(), "-o", tmp_path / "ff.png") == 0
-    _png_ok(tmp_path / "ff.png")
-    assert _plot("freefall", nc, "-o", tmp_path / "ffd.png") == 0
-    _png_ok(tmp_path / "ffd.png")
+def series(ax) -> list:
+    """Labelled lines of ``ax`` in drawing order, the reference curves (free fall, ...) left out."""
+    return [
+        ln
+        for ln in ax.lines
+        if not ln.get_label().startswith("_")
+        and ln.get_label() != "free fall"
+        and not ln.get_label().startswith("ideal chain")
+    ]
 
 
-def test_support(smoke, tmp_path):
-    files = smoke[1]
-    assert _plot("support", files[(1.0, 0.045)], "-o", tmp_path / "s.png") == 0
-    _png_ok(tmp_path / "s.png")
-    assert _plot("support", files[(1.0, 0.045)], files[(0.5, 0.087)], "-o", tmp_path / "s2.png") == 0
-    _png_ok(tmp_path / "s2.png")
+def markers(ax) -> np.ndarray:
+    """The points drawn as markers without a line (t_fall, peaks), one row each."""
+    return np.array(
+        [xy(ln)[0] for ln in ax.lines if ln.get_linestyle() == "None" and len(ln.get_xdata()) == 1]
+    )
 
 
-def test_energy(smoke, tmp_path):
-    assert _plot("energy", smoke[1][(0.5, 0.045)], "-o", tmp_path / "e.png") == 0
-    _png_ok(tmp_path / "e.png")
+def vlines(ax) -> list[float]:
+    """x of the vertical lines across ``ax`` (axvline)."""
+    return sorted(
+        float(ln.get_xdata()[0])
+        for ln in ax.lines
+        if ln.get_transform() is ax.get_xaxis_transform() and list(ln.get_ydata()) == [0, 1]
+    )
 
 
-def test_map_heatmap_and_lines(smoke, tmp_path):
-    nc = smoke[0]
-    assert _plot("map", nc, "--x", "opening", "--y", "n", "-o", tmp_path / "m.png") == 0
-    _png_ok(tmp_path / "m.png")
-    assert _plot("map", nc, "--metric", "tension_ratio", "--style", "lines", "-o", tmp_path / "ml.png") == 0
-    _png_ok(tmp_path / "ml.png")
-    assert _plot("map", nc, "--select", "n=1", "-o", tmp_path / "m1.png") == 0
-    _png_ok(tmp_path / "m1.png")
+def spans(ax) -> list[tuple[float, float, str]]:
+    """(x0, x1, colour) of the shaded vertical spans of ``ax`` (axvspan)."""
+    out = []
+    for p in ax.patches:
+        x = p.get_patch_transform().transform(p.get_path().vertices)[:, 0]
+        out.append((float(x.min()), float(x.max()), to_hex(p.get_facecolor())))
+    return out
 
 
-def test_convergence(ne_dataset, tmp_path):
-    assert _plot("convergence", ne_dataset, "-o", tmp_path / "c.png") == 0
-    _png_ok(tmp_path / "c.png")
-    assert _plot("convergence", ne_dataset, "--metric", "t_fall", "--reference", "0.5",
-                 "-o", tmp_path / "c2.png") == 0
-    _png_ok(tmp_path / "c2.png")
+def assert_phases(ax, m: synthetic.Motion, scale: float = 1.0) -> None:
+    """Shaded: whipping t_vmax = T/2 to t_fall = T, rebounding T to the end (``scale`` on time)."""
+    got = spans(ax)
+    assert [c for *_, c in got] == [WHIPPING, REBOUNDING]
+    assert_allclose(
+        [s[:2] for s in got], np.array([[m.T / 2, m.T], [m.T, m.time[-1]]]) * scale, rtol=1e-12
+    )
 
 
-def test_animate_gif_and_poster(smoke, tmp_path):
-    from PIL import Image
+def fill_curves(coll, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x, lower, upper) of a ``fill_between`` over ``n`` points: its polygon runs from
+    (x0, upper0) along the lower curve, then back along the upper one."""
+    (path,) = coll.get_paths()
+    v = path.vertices
+    assert len(v) == 2 * n + 3, len(v)
+    lower, upper = v[1 : n + 1], v[n + 2 : 2 * n + 2][::-1]
+    assert_array_equal(lower[:, 0], upper[:, 0])
+    return lower[:, 0], lower[:, 1], upper[:, 1]
 
+
+def grid_of(study, value) -> np.ndarray:
+    """``value(study case)`` on the study's grid (NaN where ``value`` gives None)."""
+    out = np.full(study.shape, np.nan)
+    for sc in study.cases:
+        v = value(sc)
+        out[sc.sweep_index] = np.nan if v is None else v
+    return out
+
+
+def tension_ratio(case) -> float:
+    """The synthetic tension_ratio metric, sqrt(1.09) (0.5 + A)."""
+    return math.sqrt(1.09) * (0.5 + synthetic.tension_peak(case))
+
+
+# ------------------------------------------------------------------ synthetic inputs
+
+
+@pytest.fixture(scope="module")
+def one(tmp_path_factory):
+    """One case file (d_o = 45 mm) and its motion."""
+    path = tmp_path_factory.mktemp("one") / "one.h5"
+    return path, synthetic.case_file(path)
+
+
+@pytest.fixture(scope="module")
+def several(tmp_path_factory):
+    """Four case files differing in opening (:data:`OPENINGS`), with their motions."""
+    d = tmp_path_factory.mktemp("several")
+    return [
+        (d / f"case{k}.h5", synthetic.case_file(d / f"case{k}.h5", opening=o))
+        for k, o in enumerate(OPENINGS)
+    ]
+
+
+GRID_FAILED, GRID_MISSING = 2, 5  # (n 0.5, d_o 0.128) failed; (n 1, d_o 0.128) has no file
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    """A sweep over n x opening, with one failed and one missing case: (study, dataset)."""
+    return synthetic.sweep(
+        tmp_path_factory.mktemp("grid"),
+        {"n": [0.5, 1.0], "opening": [0.045, 0.087, 0.128]},
+        failed=(GRID_FAILED,),
+        missing=(GRID_MISSING,),
+    )
+
+
+@pytest.fixture(scope="module")
+def ideal_ne(tmp_path_factory):
+    """NE (unsorted) x opening for the ideal chain (no dashpots, no gap): the continuum applies."""
+    return synthetic.sweep(
+        tmp_path_factory.mktemp("ideal"),
+        {"n_elements": [20, 10, 40], "opening": [0.045, 0.087]},
+        base={"k_d": 0.0, "c_d": 0.0, "gap": 0.0},
+        name="ideal",
+    )
+
+
+@pytest.fixture(scope="module")
+def paper_ne(tmp_path_factory):
+    """NE alone with the paper's dissipation: no continuum reference."""
+    return synthetic.sweep(
+        tmp_path_factory.mktemp("paper"), {"n_elements": [10, 20, 40]}, name="paper"
+    )
+
+
+# ------------------------------------------------------------------ sequence
+
+
+def test_sequence_panels_are_the_chain_at_the_nearest_frames(one, saved, tmp_path):
+    path, m = one
+    t, fps = m.time, 200.0
+    (c,) = io.load_cases([path])
+    times_ms = [0, 101, 298, 452]
+    frames = [round(x / 1e3 * fps) for x in times_ms]  # 0, 20, 60, 90
+    fig = sequence.figure(c, times_ms=times_ms)
+    assert len(fig.axes) == 4
+    nodes = m.nodes(t[frames])
+    pad = 0.04 * m.L
+    xlim = (min(nodes[..., 0].min(), 0.0) - pad, max(nodes[..., 0].max(), m.d_o) + pad)
+    ylim = (min(nodes[..., 1].min(), -m.L) - pad, max(nodes[..., 1].max(), 0.0) + pad)
+    titles = ["0 ms", "100 ms", "300 ms", "450 ms"]
+    for ax, i, shape, title in zip(fig.axes, frames, nodes, titles, strict=True):
+        assert ax.get_title() == title
+        (chain,) = [ln for ln in ax.lines if len(ln.get_xdata()) == m.case.n_elements + 1]
+        assert_line(chain, shape[:, 0], shape[:, 1])
+        assert_allclose(markers(ax), [[m.d_o, m.tip_y(t[i])]], rtol=1e-12)  # the tip P
+        assert_allclose(vlines(ax), [0.0, m.d_o / 2, m.d_o])
+        assert_allclose(ax.get_xlim(), xlim)
+        assert_allclose(ax.get_ylim(), ylim)
+    assert fig.axes[0].get_ylabel() == "y [m]" and fig.axes[-1].get_xlabel() == "x [m]"
+    assert fig.get_suptitle().startswith("one ($d_o$ = 0.045 m): unfolding sequence\n")
+    assert "$d_o$ = 45 mm" in fig.get_suptitle()
+
+    # evenly spaced panels, through the command: frames round(k (n - 1) / (panels - 1))
+    assert _plot("sequence", path, "--panels", "3", "-o", tmp_path / "seq.png") == 0
+    assert (tmp_path / "seq.png").is_file()
+    (fig,) = saved
+    assert [ax.get_title() for ax in fig.axes] == ["0 ms", "275 ms", "550 ms"]
+    assert len(sequence.figure(c).axes) == 8
+
+
+# ------------------------------------------------------------------ kinematics
+
+
+def test_kinematics_one_case(one):
+    path, m = one
+    (c,) = io.load_cases([path])
+    fig = kinematics.figure([c])
+    ax_a, ax_b, ax_c, ax_d = fig.axes
+    t, L, g, t_ff = m.time, m.L, m.g, m.t_ff
+    tt = np.linspace(0, t[-1], 200)
+
+    la = labelled(ax_a)
+    assert set(la) == {"free fall", c.label} and c.label == "one ($d_o$ = 0.045 m)"
+    assert_line(la[c.label], t / t_ff, m.tip_y(t) / L)
+    assert_line(la["free fall"], tt / t_ff, -((tt / t_ff) ** 2))  # eq. 23
+    lb = labelled(ax_b)
+    assert_line(lb[c.label], t, m.tip_y(t) / L)
+    assert_line(lb["free fall"], tt, -0.5 * g * tt**2 / L)
+    # (c): the filtered velocity of a cubic is exact; the solver's is the file's
+    lc = labelled(ax_c)
+    assert set(lc) == {"free fall", "Savitzky–Golay", "solver"}
+    assert_line(lc["Savitzky–Golay"], t, m.tip_v(t), rtol=0, atol=1e-9)
+    assert_line(lc["solver"], t, m.tip_v(t))
+    assert_line(lc["free fall"], tt, -g * tt)
+    # (d): filtered acceleration, the solver's (with its whip), free fall at -1
+    sg, solver = [ln for ln in ax_d.lines if ln.get_label() != "free fall"]
+    assert_line(sg, t, m.tip_a(t) / g, rtol=0, atol=1e-6)
+    assert_line(solver, t, m.solver_a(t) / g)
+    assert list(labelled(ax_d)["free fall"].get_ydata()) == [-1.0, -1.0]
+    assert 200 < np.max(m.solver_a(t) / g) < 500 and np.min(m.tip_a(t) / g) > -5
+    assert ax_d.get_yscale() == "symlog" and ax_d.get_ylim() == (-5.0, 500.0)
+
+    assert_phases(ax_a, m, 1 / t_ff)
+    for ax in (ax_b, ax_c, ax_d):
+        assert_phases(ax, m)
+        assert [x.get_text() for x in ax.texts] == ["unfolding", "rebounding"]
+    assert_allclose(ax_a.get_xlim(), (0, t[-1] / t_ff))
+    for ax in (ax_b, ax_c, ax_d):
+        assert_allclose(ax.get_xlim(), (0, t[-1]))
+    assert (ax_a.get_xlabel(), ax_a.get_ylabel()) == (
+        "normalised time $t/\\sqrt{2L/g}$ [–]",
+        "tip height $y/L$ [–]",
+    )
+    assert ax_c.get_ylabel() == "vertical velocity $\\dot y$ [m s$^{-1}$]"
+    assert ax_d.get_ylabel() == "vertical acceleration $\\ddot y/g$ [–]"
+    assert fig.get_suptitle() == (
+        "velocity, acceleration: Savitzky–Golay on the frames, window 11 frames, order 3; "
+        "thin lines: the solver's own values\n"
+        f"shaded: whipping {m.T / 2 * 1e3:.1f}–{m.T * 1e3:.1f} ms (dark), "
+        f"rebounding > {m.T * 1e3:.1f} ms (light)"
+    )
+
+
+def test_kinematics_several_cases_through_the_command(several, saved, tmp_path):
+    paths = [p for p, _ in several]
+    assert (
+        _plot("kinematics", *paths, "--sg-window", "7", "--sg-order", "2", "-o", tmp_path / "k.png")
+        == 0
+    )
+    assert (tmp_path / "k.png").is_file()
+    ax_a, ax_b, ax_c, ax_d = saved[0].axes
+    assert [ln.get_label() for ln in series(ax_a)] == LABELS
+    for ax in (ax_b, ax_c):
+        assert [ln.get_label() for ln in series(ax)] == LABELS  # no solver overlay by default
+    for (_, m), la, lb, lc, ld in zip(
+        several,
+        series(ax_a),
+        series(ax_b),
+        series(ax_c),
+        [ln for ln in ax_d.lines if ln.get_label() != "free fall" and len(ln.get_xdata()) > 2],
+        strict=True,
+    ):
+        t, y = m.time, m.tip_y(m.time)
+        assert_line(la, t / m.t_ff, y / m.L)
+        assert_line(lb, t, y / m.L)
+        assert_line(lc, t, savgol_filter(y, 7, 2, deriv=1, delta=t[1], mode="interp"), rtol=1e-10)
+        assert_line(
+            ld, t, savgol_filter(y, 7, 2, deriv=2, delta=t[1], mode="interp") / m.g, rtol=1e-9
+        )
+    # no shading: each case's t_fall is a vertical line instead
+    t_fall = sorted(m.T for _, m in several)
+    assert_allclose(vlines(ax_a), np.array(t_fall) / several[0][1].t_ff, rtol=1e-12)
+    for ax in (ax_a, ax_b, ax_c, ax_d):
+        assert not ax.patches
+    for ax in (ax_b, ax_c, ax_d):
+        assert_allclose(vlines(ax), t_fall, rtol=1e-12)
+    assert saved[0].get_suptitle() == (
+        "velocity, acceleration: Savitzky–Golay on the frames, window 7 frames, order 2; "
+        "vertical lines: each case's $t_{fall}$"
+    )
+
+    assert _plot("kinematics", *paths, "--solver", "-o", tmp_path / "k2.png") == 0
+    assert [ln.get_label() for ln in saved[1].axes[2].lines].count("solver") == 4
+
+
+# ------------------------------------------------------------------ freefall
+
+
+def _calkin_march_time(depth: float) -> float:
+    """t / t_ff when the tip of the ideal chain is ``depth`` L below O: the integral of
+    dx / v with v^2 = g x (2L - x) / (L - x), x = u L."""
+    return quad(lambda u: math.sqrt((1 - u) / (2 - u)), 0.0, depth, weight="alg", wvar=(-0.5, 0.0))[
+        0
+    ] / math.sqrt(2.0)
+
+
+def test_freefall_cases_against_free_fall_and_the_ideal_chain(several):
+    cases = io.load_cases([p for p, _ in several])
+    fig = freefall.figure(cases)
+    (ax,) = fig.axes
+    assert [ln.get_label() for ln in series(ax)] == LABELS
+    for ln, (_, m) in zip(series(ax), several, strict=True):
+        assert_line(ln, m.time / m.t_ff, m.tip_y(m.time) / m.L)
+    assert_allclose(markers(ax), [[m.T / m.t_ff, -1.0] for _, m in several], rtol=1e-12)
+    tau_max = min(max(m.time[-1] / m.t_ff for _, m in several), 1.3)
+    ff = labelled(ax)["free fall"]
+    assert ff.get_xdata()[0] == 0 and ff.get_xdata()[-1] == pytest.approx(tau_max, rel=1e-12)
+    assert_allclose(ff.get_ydata(), -(ff.get_xdata() ** 2))
+    (ideal,) = [ln for label, ln in labelled(ax).items() if label.startswith("ideal chain")]
+    assert ideal.get_label().endswith("$t_{fall}/t_{ff}$ = 0.8472")
+    tau, y = ideal.get_xdata(), ideal.get_ydata()
+    assert y[0] == 0 and y[-1] == pytest.approx(-1.0) and np.all(np.diff(y) < 0)
+    assert_allclose(tau, [_calkin_march_time(-v) for v in y], rtol=0, atol=1e-4)
+    assert _calkin_march_time(1.0) == pytest.approx(freefall.CONTINUUM_FALL_RATIO, abs=1e-5)
+    assert -1.0 in [ln.get_ydata()[0] for ln in ax.lines if list(ln.get_xdata()) == [0, 1]]
+    assert_allclose(ax.get_xlim(), (0, tau_max))
+    assert_allclose(ax.get_ylim(), (-1.15, 0.05))
+    assert (ax.get_xlabel(), ax.get_ylabel()) == (
+        "normalised time $t/\\sqrt{2L/g}$ [–]",
+        "tip height $y/L$ [–]",
+    )
+    assert tuple(fig.get_size_inches()) == (9.0, 4.2)  # > 3 series: legend outside
+    assert tuple(freefall.figure(cases[:3]).get_size_inches()) == (6.0, 4.2)
+
+
+def test_freefall_from_a_dataset(grid):
+    study, nc = grid
+    fig = freefall.dataset_figure(io.load_dataset(nc), source=nc)
+    (ax,) = fig.axes
+    lines = series(ax)
+    assert [ln.get_label() for ln in lines] == [
+        f"$n$ = {sc.coords['n']:g}, $d_o$ = {sc.coords['opening']:g} m" for sc in study.cases
+    ]
+    for ln, sc in zip(lines, study.cases, strict=True):
+        m = synthetic.Motion(sc.case)
+        y = m.tip_y(m.time) / m.L if sc.index != GRID_MISSING else np.full(m.time.size, np.nan)
+        assert_line(ln, m.time / m.t_ff, y, rtol=1e-9)
+    assert_allclose(
+        markers(ax),
+        [[synthetic.fall_ratio(sc.case), -1.0] for sc in study.cases if sc.index != GRID_MISSING],
+        rtol=1e-12,
+    )
+    assert ax.get_title().endswith("(synth.nc)")
+    one_n = freefall.dataset_figure(io.load_dataset(nc), source=nc, select={"n": "1"})
+    assert [ln.get_label() for ln in series(one_n.axes[0])] == LABELS[:3]
+
+
+# ------------------------------------------------------------------ support
+
+
+def test_support_one_case_with_the_peak_from_the_metric(one):
+    path, m = one
+    (c,) = io.load_cases([path])
+    fig = support.figure([c], zoom_ms=5)
+    ax, az = fig.axes
+    t = m.time
+    F = m.force(t) / (m.M * m.g)
+    peak = tension_ratio(m.case)
+    for a in (ax, az):
+        lines = labelled(a)
+        assert set(lines) == {"$|F_O|/(Mg)$", "$F_{Ox}/(Mg)$", "$F_{Oy}/(Mg)$"}
+        assert_line(lines["$|F_O|/(Mg)$"], t * 1e3, np.hypot(F[:, 0], F[:, 1]))
+        assert_line(lines["$F_{Ox}/(Mg)$"], t * 1e3, F[:, 0])
+        assert_line(lines["$F_{Oy}/(Mg)$"], t * 1e3, F[:, 1])
+        assert_allclose(markers(a), [[m.T * 1e3, peak]], rtol=1e-12)
+        assert_phases(a, m, 1e3)
+    assert abs(F[0, 1]) == pytest.approx(0.5)  # at rest O carries half the weight
+    assert [x.get_text() for x in az.texts] == [f"peak {peak:.1f} Mg\nat {m.T * 1e3:.1f} ms"]
+    assert_allclose(az.get_xlim(), (m.T * 1e3 - 5, m.T * 1e3 + 5))
+    assert_allclose(ax.get_xlim(), (0, t[-1] * 1e3))
+    assert az.get_title() == "zoom: ±5 ms around the peak"
+    assert ax.get_ylabel() == "support force / $Mg$ [–]"
+
+
+@pytest.mark.parametrize(
+    "tension_scale, metrics",
+    [(2.0, {}), (1.0, {"t_tension_max": math.nan, "tension_max": math.nan})],
+    ids=["metric-disagrees", "metric-missing"],
+)
+def test_support_peak_from_the_frames(tmp_path, tension_scale, metrics):
+    path = tmp_path / "case.h5"
+    m = synthetic.case_file(path, tension_scale=tension_scale, metrics=metrics)
+    fig = support.figure(io.load_cases([path]))
+    ax, az = fig.axes
+    t = m.time
+    mag = np.hypot(*(m.force(t) / (m.M * m.g)).T)
+    i = int(np.argmax(mag))
+    assert abs(t[i] - m.T) <= 0.5 / 200
+    for a in (ax, az):
+        assert_allclose(markers(a), [[t[i] * 1e3, mag[i]]], rtol=1e-12)
+    if metrics:
+        text = f"peak {mag[i]:.1f} Mg\nat {t[i] * 1e3:.1f} ms"
+    else:
+        solver = 2 * tension_ratio(m.case)
+        text = (
+            f"frames: peak {mag[i]:.1f} Mg at {t[i] * 1e3:.1f} ms\n"
+            f"(solver between frames: {solver:.4g} Mg at {m.T * 1e3:.1f} ms)"
+        )
+    assert [x.get_text() for x in az.texts] == [text]
+    assert_allclose(az.get_xlim(), (t[i] * 1e3 - 10, t[i] * 1e3 + 10))
+
+
+def test_support_several_cases(several):
+    two = several[:2]
+    fig = support.figure(io.load_cases([p for p, _ in two]))
+    ax, az = fig.axes
+    for a in (ax, az):
+        assert [ln.get_label() for ln in series(a)] == LABELS[:2]  # |F_O| only
+        for ln, (_, m) in zip(series(a), two, strict=True):
+            assert_line(ln, m.time * 1e3, np.hypot(*(m.force(m.time) / (m.M * m.g)).T))
+        assert_allclose(markers(a), [[m.T * 1e3, tension_ratio(m.case)] for _, m in two])
+        assert not a.patches
+    assert_allclose(az.get_xlim(), (two[0][1].T * 1e3 - 10, two[1][1].T * 1e3 + 10))
+
+
+# ------------------------------------------------------------------ energy
+
+
+def test_energy_stack_released_energy_and_closure(one):
+    path, m = one
+    (c,) = io.load_cases([path])
+    fig = energy.figure(c)
+    ax, ar = fig.axes
+    t, mJ = m.time, 1e3
+    e = m.energies(t)
+    ek, ug, wd = e["energy/kinetic"], e["energy/gravity"], e["energy/dissipated"]
+    ua, ub = e["energy/axial"], e["energy/bending"]
+    elastic = (ua - ua[0]) + (ub - ub[0])
+    released = -(ug - ug[0])
+    assert [p.get_label() for p in ax.collections] == [
+        "kinetic $E_k$",
+        "elastic stored $\\Delta(U_a+U_b)$",
+        "dissipated work $W_d$",
+    ]
+    bottoms, tops = [0 * t, ek, ek + elastic], [ek, ek + elastic, ek + elastic + wd]
+    for layer, lo, hi in zip(ax.collections, bottoms, tops, strict=True):
+        x, got_lo, got_hi = fill_curves(layer, t.size)
+        assert_allclose(x, t * mJ, rtol=1e-12)
+        assert_allclose(got_lo, lo * mJ, rtol=1e-12, atol=1e-12)
+        assert_allclose(got_hi, hi * mJ, rtol=1e-12, atol=1e-12)
+    line = labelled(ax)["gravitational energy released $-\\Delta U_g$"]
+    assert_line(line, t * mJ, released * mJ, atol=1e-12)
+    # the stack meets the released energy up to the closure error, which the lower panel shows
+    top = fill_curves(ax.collections[-1], t.size)[2]
+    assert_allclose(top - released * mJ, m.closure(t) * mJ, rtol=0, atol=1e-10)
+    closure, zero = ar.lines
+    assert_line(closure, t * mJ, m.closure(t) * mJ, rtol=1e-9, atol=1e-12)
+    assert list(zero.get_ydata()) == [0.0, 0.0]
+    assert ax.get_ylim()[0] == pytest.approx(1.2 * elastic.min() * mJ) and elastic.min() < 0
+    assert_allclose(ar.get_xlim(), (0, t[-1] * mJ))
+    assert_phases(ax, m, 1e3)
+    assert_phases(ar, m, 1e3)
+    assert ax.get_title() == "one ($d_o$ = 0.045 m): energy ledger"
+    assert (ax.get_ylabel(), ar.get_ylabel()) == ("energy [mJ]", "closure [mJ]")
+
+
+def test_default_output_next_to_input(tmp_path, capsys, saved):
+    synthetic.case_file(tmp_path / "case.h5")
+    assert _plot("energy", tmp_path / "case.h5") == 0
+    assert capsys.readouterr().out.strip() == f"written: {tmp_path / 'case_energy.png'}"
+    assert (tmp_path / "case_energy.png").is_file()
+    assert saved[0].axes[0].get_title() == "case ($d_o$ = 0.045 m): energy ledger"
+
+
+# ------------------------------------------------------------------ map
+
+
+def test_map_heatmap_is_the_metric_grid(grid):
+    study, nc = grid
+    fig = maps.map_figure(io.load_dataset(nc), source=nc, x_key="opening", y_key="n")
+    ax, colorbar = fig.axes
+    (im,) = ax.images
+    values = grid_of(study, lambda sc: synthetic.fall_ratio(sc.case))  # rows n, columns d_o
+    bad = np.zeros(values.shape, dtype=bool)
+    bad[0, 2] = bad[1, 2] = True  # GRID_FAILED, GRID_MISSING
+    z = im.get_array()
+    assert z.shape == (2, 3) and im.origin == "lower"
+    assert_array_equal(np.ma.getmaskarray(z), bad)
+    assert_allclose(z.data[~bad], values[~bad], rtol=1e-12)
+    texts = {tuple(x.get_position()): x.get_text() for x in ax.texts}
+    expected = {(i, j): f"{values[j, i]:#.3g}" for j in range(2) for i in range(3) if not bad[j, i]}
+    assert texts == {**expected, (2, 0): "failed", (2, 1): "missing"}
+    assert sorted((p.get_x(), p.get_y()) for p in ax.patches if p.get_hatch() == "xx") == [
+        (1.5, -0.5),
+        (1.5, 0.5),
+    ]
+    assert [x.get_text() for x in ax.get_xticklabels()] == ["0.045", "0.087", "0.128"]
+    assert [x.get_text() for x in ax.get_yticklabels()] == ["0.5", "1"]
+    assert ax.get_xlabel() == "opening $d_o$ [m]"
+    assert ax.get_ylabel() == "dissipation exponent $n$ [–]"
+    assert colorbar.get_ylabel() == "fall ratio $t_{fall}/t_{ff}$ [–]"
+    assert ax.get_title() == "fall ratio $t_{fall}/t_{ff}$ — synth.nc"
+
+
+def test_map_lines_selection_and_zip_through_the_command(grid, saved, tmp_path):
+    study, nc = grid
+
+    def metric(value):
+        return grid_of(study, lambda sc: None if sc.index == GRID_MISSING else value(sc.case))
+
+    tension = metric(tension_ratio)
+    assert (
+        _plot("map", nc, "--metric", "tension_ratio", "--style", "lines", "-o", tmp_path / "l.png")
+        == 0
+    )
+    (ax,) = saved[-1].axes
+    assert [ln.get_label() for ln in ax.lines] == LABELS[:3]  # one line per d_o
+    for k, ln in enumerate(ax.lines):
+        assert_line(ln, [0.5, 1.0], tension[:, k])
+    assert (ax.get_xlabel(), ax.get_ylabel()) == (
+        "dissipation exponent $n$ [–]",
+        "peak $|F_O|/(Mg)$ [–]",
+    )
+
+    fall = metric(synthetic.fall_ratio)
+    assert _plot("map", nc, "--select", "n=1", "-o", tmp_path / "s.png") == 0
+    (ax,) = saved[-1].axes
+    (line,) = ax.lines
+    assert_line(line, [0.045, 0.087, 0.128], fall[1])
+    assert ax.get_xlabel() == "opening $d_o$ [m]"
+
+    zs, znc = synthetic.sweep(
+        tmp_path,
+        {"opening": [0.045, 0.087, 0.128], "n": [0.5, 0.75, 1.0]},
+        combine="zip",
+        name="zip",
+    )
+    assert _plot("map", znc, "-o", tmp_path / "z.png") == 0
+    (ax,) = saved[-1].axes
+    (line,) = ax.lines
+    assert_line(line, [0.045, 0.087, 0.128], [synthetic.fall_ratio(sc.case) for sc in zs.cases])
+    assert ax.get_title() == "fall_ratio — zip.nc"
+
+
+def test_map_marks_the_continuum_for_the_ideal_chain(ideal_ne):
+    study, nc = ideal_ne
+    fig = maps.map_figure(io.load_dataset(nc), source=nc, select={"opening": "0.045"})
+    (ax,) = fig.axes
+    data, continuum = ax.lines
+    assert_line(data, [20, 10, 40], [synthetic.CONTINUUM + 0.5 / ne for ne in (20, 10, 40)])
+    assert continuum.get_label() == "continuum (Calkin & March) 0.84721"
+    assert list(continuum.get_ydata()) == [0.84721, 0.84721]
+
+
+# ------------------------------------------------------------------ convergence
+
+
+def test_convergence_to_the_continuum(ideal_ne):
+    study, nc = ideal_ne
+    fig = maps.convergence_figure(io.load_dataset(nc), source=nc)
+    ax, ae = fig.axes
+    ne = np.array([10, 20, 40])  # sorted, though swept 20, 10, 40
+    dist = {d: 0.5 / ne + 0.3 * (d - 0.045) for d in (0.045, 0.087)}
+    lines = labelled(ax)
+    assert set(lines) == {*LABELS[:2], "continuum (Calkin & March) 0.84721"}
+    for d, label in zip(dist, LABELS[:2], strict=True):
+        assert_line(lines[label], ne, synthetic.CONTINUUM + dist[d])
+    assert list(lines["continuum (Calkin & March) 0.84721"].get_ydata()) == [0.84721, 0.84721]
+    for ln, d in zip(ae.lines, dist, strict=True):
+        assert_line(ln, ne, dist[d], rtol=1e-9)
+    for a in (ax, ae):
+        assert a.get_xscale() == "log"
+        assert [x.get_text() for x in a.get_xticklabels()] == ["10", "20", "40"]
+        assert_allclose(a.get_xlim(), (10 / 1.15, 40 * 1.15))
+    assert ae.get_yscale() == "log"
+    assert ax.get_title() == "(a) fall ratio $t_{fall}/t_{ff}$ against NE"
+    assert ae.get_title() == "(b) distance to continuum (Calkin & March)"
+    assert ae.get_ylabel() == "|fall_ratio − reference| [–]"
+
+
+def test_convergence_to_a_reference_and_to_the_finest_ne(paper_ne, saved, tmp_path):
+    study, nc = paper_ne
+    ne = np.array([10, 20, 40])
+    ratio = synthetic.CONTINUUM + 0.5 / ne
+    t_fall = ratio * study.cases[0].case.free_fall_time
+    assert (
+        _plot(
+            "convergence", nc, "--metric", "t_fall", "--reference", "0.5", "-o", tmp_path / "c.png"
+        )
+        == 0
+    )
+    ax, ae = saved[-1].axes
+    lines = labelled(ax)
+    assert set(lines) == {"t_fall", "reference 0.5"}
+    assert_line(lines["t_fall"], ne, t_fall)
+    (err,) = ae.lines
+    assert_line(err, ne, np.abs(t_fall - 0.5), rtol=1e-9)
+    assert ae.get_ylabel() == "|t_fall − reference| [s]"
+
+    fig = maps.convergence_figure(io.load_dataset(nc), source=nc)  # no continuum here
+    ax, ae = fig.axes
+    (line,) = ax.lines
+    assert line.get_label() == "fall_ratio"
+    assert_line(line, ne, ratio)
+    (err,) = ae.lines  # the finest NE left out
+    assert_line(err, ne[:-1], ratio[:-1] - ratio[-1], rtol=1e-9)
+    assert ae.get_title() == "(b) distance to the finest NE"
+
+
+# ------------------------------------------------------------------ animate
+
+
+def _poster_is_frame(fig, m: synthetic.Motion, i: int, label: str) -> None:
+    (ax,) = fig.axes
+    t = m.time
+    (chain,) = [ln for ln in ax.lines if len(ln.get_xdata()) == m.case.n_elements + 1]
+    node = m.nodes(t[i])[0]
+    assert_line(chain, node[:, 0], node[:, 1])
+    (tip,) = [ln for ln in ax.lines if ln.get_marker() == "o"]
+    assert_allclose(xy(tip), [[m.d_o, m.tip_y(t[i])]], rtol=1e-12)
+    (trail,) = [ln for ln in ax.lines if ln.get_linestyle() == "--"]
+    assert_line(trail, np.full(i + 1, m.d_o), m.tip_y(t[: i + 1]))
+    (title,) = ax.texts
+    assert title.get_text() == f"{label}\nt = {t[i] * 1e3:6.1f} ms"
+
+
+def test_animate_frames_and_poster(tmp_path, saved):
+    path = tmp_path / "small.h5"
+    m = synthetic.case_file(path, fps=50.0)  # 28 frames, every 20 ms
     out = tmp_path / "a.gif"
-    assert _plot("animate", smoke[1][(1.0, 0.045)], "-o", out, "--max-frames", "25") == 0
+    assert _plot("animate", path, "-o", out, "--max-frames", "10", "--fps", "10") == 0
     with Image.open(out) as im:
-        assert im.format == "GIF" and im.n_frames == 25
-    _png_ok(tmp_path / "a.png")  # the poster frame
+        assert im.format == "GIF" and im.n_frames == 10 and im.info["duration"] == 100
+    assert (tmp_path / "a.png").is_file()
+    (poster,) = saved  # the poster: the frame nearest t_fall
+    _poster_is_frame(poster, m, round(m.T * 50.0), "small ($d_o$ = 0.045 m)")
 
-
-def test_default_output_next_to_input(smoke, tmp_path):
-    import shutil
-
-    f = tmp_path / "case.h5"
-    shutil.copy(smoke[1][(1.0, 0.087)], f)
-    assert _plot("energy", f) == 0
-    _png_ok(tmp_path / "case_energy.png")
+    # fewer frames than --max-frames: every one; no t_fall: the poster is the last frame
+    m = synthetic.case_file(tmp_path / "nofall.h5", fps=50.0, metrics={"t_fall": math.nan})
+    assert _plot("animate", tmp_path / "nofall.h5", "-o", out, "--max-frames", "1000") == 0
+    with Image.open(out) as im:
+        assert im.n_frames == m.time.size == 28 and im.info["duration"] == 50
+    _poster_is_frame(saved[1], m, m.time.size - 1, "nofall ($d_o$ = 0.045 m)")
 
 
 # ------------------------------------------------------------------ Savitzky-Golay
@@ -167,7 +702,7 @@ def test_savgol_free_fall_exact():
 
     g, fps = 9.81, 500.0
     t = np.arange(0, 0.6 + 1e-12, 1 / fps)
-    y = -0.5 * g * t ** 2
+    y = -0.5 * g * t**2
     ys, v, a = savgol_derivatives(t, y, window=11, order=3)
     # tolerance: 1e-9 of the largest value (round-off of the filter's convolution)
     assert np.max(np.abs(v + g * t)) < 1e-9 * g * t[-1]
@@ -180,9 +715,9 @@ def test_savgol_cubic_exact_and_smooth_signal_bounded():
 
     fps = 2000.0
     t = np.arange(0, 0.5 + 1e-12, 1 / fps)
-    y = 0.3 - 2.0 * t + 4.0 * t ** 2 - 7.0 * t ** 3
+    y = 0.3 - 2.0 * t + 4.0 * t**2 - 7.0 * t**3
     _, v, a = savgol_derivatives(t, y, window=15, order=3)
-    assert np.allclose(v, -2.0 + 8.0 * t - 21.0 * t ** 2, rtol=0, atol=1e-8)
+    assert np.allclose(v, -2.0 + 8.0 * t - 21.0 * t**2, rtol=0, atol=1e-8)
     assert np.allclose(a, 8.0 - 42.0 * t, rtol=0, atol=1e-5)
     # not a polynomial: y = sin(2 pi f t), f = 10 Hz; window 11 at 2000 fps spans 5 ms,
     # order 3: interior error of dy/dt below 1e-4 relative, of d2y/dt2 below 1e-2 relative
@@ -190,7 +725,7 @@ def test_savgol_cubic_exact_and_smooth_signal_bounded():
     _, v, a = savgol_derivatives(t, np.sin(w * t), window=11, order=3)
     inner = slice(20, -20)
     assert np.max(np.abs(v - w * np.cos(w * t))[inner]) < 1e-4 * w
-    assert np.max(np.abs(a + w ** 2 * np.sin(w * t))[inner]) < 1e-2 * w ** 2
+    assert np.max(np.abs(a + w**2 * np.sin(w * t))[inner]) < 1e-2 * w**2
 
 
 @pytest.mark.parametrize("window, order", [(10, 3), (1, 0), (5, 5), (11, 1)])
@@ -199,7 +734,7 @@ def test_savgol_bad_options(window, order):
 
     t = np.linspace(0, 1, 101)
     with pytest.raises(InputError):
-        savgol_derivatives(t, t ** 2, window, order)
+        savgol_derivatives(t, t**2, window, order)
 
 
 def test_calkin_march_fall_ratio():
@@ -208,6 +743,16 @@ def test_calkin_march_fall_ratio():
     tau, y = calkin_march(4000)
     assert y[-1] == pytest.approx(-1.0)
     assert tau[-1] == pytest.approx(0.84721, abs=2e-5)
+
+
+def test_continuum_marked_only_where_it_applies():
+    from postprocess.maps import continuum_applies
+
+    ideal = xr.Dataset(attrs={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
+    paper = xr.Dataset(attrs={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
+    assert continuum_applies(ideal, "fall_ratio")
+    assert not continuum_applies(ideal, "t_fall")
+    assert not continuum_applies(paper, "fall_ratio")
 
 
 # ------------------------------------------------------------------ bad inputs -> exit 2
@@ -224,48 +769,213 @@ def test_missing_file(capsys, tmp_path):
     _one_line_error(capsys, "kinematics", tmp_path / "nope.h5", needle="no such file")
 
 
-def test_unknown_kind(capsys, smoke):
-    _one_line_error(capsys, "histogram", smoke[1][(1.0, 0.045)], needle="unknown plot kind 'histogram'")
+def test_unknown_kind(capsys, one):
+    _one_line_error(capsys, "histogram", one[0], needle="unknown plot kind 'histogram'")
 
 
-def test_dataset_without_variable(capsys, smoke, tmp_path):
-    import xarray as xr
+def test_time_outside_the_record(capsys, one):
+    _one_line_error(
+        capsys,
+        "sequence",
+        one[0],
+        "--times-ms",
+        "0,900",
+        needle="--times-ms 900: outside the record [0, 550] ms",
+    )
 
-    with xr.open_dataset(smoke[0]) as ds:
+
+def test_dataset_without_variable(capsys, grid, tmp_path):
+    nc = grid[1]
+    with xr.open_dataset(nc) as ds:
         ds.drop_vars(["tip_y"]).to_netcdf(tmp_path / "no_tip.nc")
     _one_line_error(capsys, "freefall", tmp_path / "no_tip.nc", needle="no variable 'tip_y'")
-    _one_line_error(capsys, "map", smoke[0], "--metric", "nope", needle="no variable 'nope'")
+    _one_line_error(capsys, "map", nc, "--metric", "nope", needle="no variable 'nope'")
 
 
-def test_dataset_without_dimension(capsys, smoke):
-    _one_line_error(capsys, "convergence", smoke[0], needle="no 'n_elements' dimension")
+def test_dataset_without_dimension(capsys, grid):
+    _one_line_error(capsys, "convergence", grid[1], needle="no 'n_elements' dimension")
 
 
-def test_wrong_input_type(capsys, smoke, tmp_path):
-    _one_line_error(capsys, "map", smoke[1][(1.0, 0.045)], needle="needs one sweep dataset")
-    _one_line_error(capsys, "energy", smoke[0], needle="needs case files")
+def test_wrong_input_type(capsys, one, grid, tmp_path):
+    _one_line_error(capsys, "map", one[0], needle="needs one sweep dataset")
+    _one_line_error(capsys, "energy", grid[1], needle="needs case files")
     junk = tmp_path / "junk.h5"
     junk.write_text("not hdf5")
     _one_line_error(capsys, "support", junk, needle="not an HDF5 case file")
-    _one_line_error(capsys, "animate", smoke[1][(1.0, 0.045)], "-o", tmp_path / "a.avi",
-                    needle="must end in .gif or .mp4")
+    _one_line_error(
+        capsys, "animate", one[0], "-o", tmp_path / "a.avi", needle="must end in .gif or .mp4"
+    )
 
 
 def test_exit_status_from_the_command(tmp_path):
     """The installed command really exits 2 with one line on stderr."""
-    res = subprocess.run([sys.executable, "-m", "chaints.cli", "plot", "map", str(tmp_path / "x.nc")],
-                         capture_output=True, text=True, cwd=ROOT)
+    cmd = [sys.executable, "-m", "chaints.cli", "plot", "map", str(tmp_path / "x.nc")]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0 and "no such file" in res.stderr
 
 
-def test_continuum_marked_only_where_it_applies():
-    import xarray as xr
+# ------------------------------------------------------------------ end to end (PETSc)
 
-    from postprocess.maps import continuum_applies
 
-    ideal = xr.Dataset(attrs={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
-    paper = xr.Dataset(attrs={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
-    assert continuum_applies(ideal, "fall_ratio")
-    assert not continuum_applies(ideal, "t_fall")
-    assert not continuum_applies(paper, "fall_ratio")
+def _sweep(study: Path, out: Path) -> Path:
+    cmd = [
+        sys.executable,
+        "-m",
+        "chaints.cli",
+        "sweep",
+        str(study),
+        "-o",
+        str(out),
+        "--no-progress",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr + res.stdout
+    (nc,) = out.glob("*.nc")
+    return nc
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory):
+    """(dataset, {(n, opening): case file}) of studies/smoke.yaml, swept into tmp."""
+    out = tmp_path_factory.mktemp("smoke")
+    nc = _sweep(ROOT / "studies" / "smoke.yaml", out)
+    with xr.open_dataset(nc) as ds:
+        files = {
+            (float(n), float(d)): out / str(ds["case_file"].sel(n=n, opening=d).values)
+            for n in ds["n"].values
+            for d in ds["opening"].values
+        }
+    assert all(p.exists() for p in files.values())
+    return nc, files
+
+
+@pytest.fixture(scope="session")
+def ne_dataset(tmp_path_factory):
+    """A dataset swept over n_elements, for the convergence figure."""
+    d = tmp_path_factory.mktemp("ne")
+    study = d / "ne.yaml"
+    study.write_text(
+        textwrap.dedent("""\
+        title: test convergence sweep
+        base: {t_end: 0.6, stop_after_fall: 0.02, fps: 500}
+        sweep:
+          n_elements: [12, 24]
+        """)
+    )
+    return _sweep(study, d / "out")
+
+
+def _read(path: Path) -> tuple[dict, dict]:
+    """The arrays and root attributes of a case file, read directly."""
+    with h5py.File(path, "r") as h5:
+        arrays = {
+            k: h5[k][()]
+            for k in (
+                "time",
+                "nodes/position",
+                "tip/position",
+                "support/force",
+                "energy/kinetic",
+                "energy/gravity",
+                "energy/axial",
+                "energy/bending",
+                "energy/dissipated",
+            )
+        }
+        metrics = dict(h5["metrics"].attrs)
+        return arrays, {**dict(h5.attrs), **{k: v for k, v in metrics.items() if k != "units"}}
+
+
+@pytest.mark.petsc
+def test_sequence_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(1.0, 0.045)]
+    assert _plot("sequence", f, "--times-ms", "0,100,300,450", "-o", tmp_path / "seq.png") == 0
+    a, _ = _read(f)
+    frames = [int(np.argmin(np.abs(a["time"] - x / 1e3))) for x in (0, 100, 300, 450)]
+    for ax, i in zip(saved[0].axes, frames, strict=True):
+        (chain,) = [ln for ln in ax.lines if len(ln.get_xdata()) == a["nodes/position"].shape[1]]
+        assert_array_equal(xy(chain), a["nodes/position"][i])
+
+
+@pytest.mark.petsc
+def test_kinematics_end_to_end(smoke, saved, tmp_path):
+    files = list(smoke[1].values())
+    assert (
+        _plot("kinematics", *files, "--sg-window", "7", "--sg-order", "2", "-o", tmp_path / "k.png")
+        == 0
+    )
+    for ln, f in zip(series(saved[0].axes[0]), files, strict=True):
+        a, at = _read(f)
+        assert_line(
+            ln,
+            a["time"] / math.sqrt(2 * at["length"] / at["g"]),
+            a["tip/position"][:, 1] / at["length"],
+        )
+
+
+@pytest.mark.petsc
+def test_freefall_end_to_end(smoke, saved, tmp_path):
+    nc = smoke[0]
+    assert _plot("freefall", nc, "-o", tmp_path / "ff.png") == 0
+    with xr.open_dataset(nc) as ds:
+        tip = ds["tip_y"].stack(_case=("n", "opening")).transpose("_case", "time").values
+        t_ff = math.sqrt(2 * ds.attrs["length"] / ds.attrs["g"])
+        x, L = ds["time"].values / t_ff, ds.attrs["length"]
+    for ln, y in zip(series(saved[0].axes[0]), tip, strict=True):
+        assert_line(ln, x, y / L)
+
+
+@pytest.mark.petsc
+def test_support_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(1.0, 0.045)]
+    assert _plot("support", f, "-o", tmp_path / "s.png") == 0
+    a, at = _read(f)
+    F = a["support/force"] / (at["mass"] * at["g"])
+    line = labelled(saved[0].axes[0])["$|F_O|/(Mg)$"]
+    assert_line(line, a["time"] * 1e3, np.hypot(F[:, 0], F[:, 1]))
+
+
+@pytest.mark.petsc
+def test_energy_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(0.5, 0.045)]
+    assert _plot("energy", f, "-o", tmp_path / "e.png") == 0
+    a, _ = _read(f)
+    ug = a["energy/gravity"]
+    line = labelled(saved[0].axes[0])["gravitational energy released $-\\Delta U_g$"]
+    assert_line(line, a["time"] * 1e3, -(ug - ug[0]) * 1e3)
+
+
+@pytest.mark.petsc
+def test_map_end_to_end(smoke, saved, tmp_path):
+    nc = smoke[0]
+    assert _plot("map", nc, "--x", "opening", "--y", "n", "-o", tmp_path / "m.png") == 0
+    with xr.open_dataset(nc) as ds:
+        expected = ds["fall_ratio"].transpose("n", "opening").values
+        ok = ds["status"].transpose("n", "opening").values == "ok"
+    z = saved[0].axes[0].images[0].get_array()
+    assert_array_equal(np.ma.getmaskarray(z), ~ok)
+    assert_array_equal(z.data[ok], expected[ok])
+
+
+@pytest.mark.petsc
+def test_convergence_end_to_end(ne_dataset, saved, tmp_path):
+    assert _plot("convergence", ne_dataset, "-o", tmp_path / "c.png") == 0
+    with xr.open_dataset(ne_dataset) as ds:
+        ne, ratio = ds["n_elements"].values, ds["fall_ratio"].values
+    assert_line(labelled(saved[0].axes[0])["fall_ratio"], ne, ratio)
+
+
+@pytest.mark.petsc
+def test_animate_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(1.0, 0.045)]
+    out = tmp_path / "a.gif"
+    assert _plot("animate", f, "-o", out, "--max-frames", "25") == 0
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == 25
+    a, at = _read(f)
+    i = int(np.argmin(np.abs(a["time"] - at["t_fall"])))
+    (chain,) = [
+        ln for ln in saved[0].axes[0].lines if len(ln.get_xdata()) == a["nodes/position"].shape[1]
+    ]
+    assert_array_equal(xy(chain), a["nodes/position"][i])

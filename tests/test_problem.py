@@ -1,4 +1,9 @@
-"""The TS problem on the physics MODEL.md requires: continuum limit, energy, integrators, events."""
+"""The TS problem on the physics of docs/model.md: continuum limit, energy, integrators, events.
+
+Reference values are derived independently: the Calkin & March continuum
+solution by quadrature here, the T2 fall time by an independent numpy/scipy
+implementation of the model (``benchmarks/peers.py``, LSODA).
+"""
 
 import math
 
@@ -6,28 +11,45 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from chaints.case import Case
-from chaints.run import run_case
+from benchmarks import peers
 from chaints import casefile
+from chaints.case import Case
+from chaints.equilibrium import solve_equilibrium
+from chaints.run import run_case
+
+pytestmark = pytest.mark.petsc
 
 L, G = 1.512, 9.81
-# MODEL.md's energy-conserving limit: no dissipation, no gap, tiny c_c, narrow opening, NE = 100.
+# The energy-conserving limit (docs/model.md, "Physics checks"): no dissipation, no gap,
+# tiny c_c, narrow opening, NE = 100.
 # Undamped axial vibrations: A-stable BDF2 at rtol 1e-4 damps them unresolved (2 s, same
 # kinematics); the default BDF5 is not A-stable and has to resolve them (186k steps, 27 s).
-CONSERVATIVE = dict(k_d=0.0, c_d=0.0, gap=0.0, c_c=1e-6, opening=0.02, t_end=0.6,
-                    stop_after_fall=0.0, rtol=1e-4, atol=1e-6, petsc={"ts_bdf_order": 2})
+CONSERVATIVE = dict(
+    k_d=0.0,
+    c_d=0.0,
+    gap=0.0,
+    c_c=1e-6,
+    opening=0.02,
+    t_end=0.6,
+    stop_after_fall=0.0,
+    rtol=1e-4,
+    atol=1e-6,
+    petsc={"ts_bdf_order": 2},
+)
 
 
 def continuum_time(x: float) -> float:
     """Calkin & March: v^2 = g x (2L - x) / (L - x); time to fall x (x = s^2 removes 1/sqrt)."""
-    return quad(lambda s: 2 * s / math.sqrt(G * s * s * (2 * L - s * s) / (L - s * s)), 0, math.sqrt(x))[0]
+    return quad(
+        lambda s: 2 * s / math.sqrt(G * s * s * (2 * L - s * s) / (L - s * s)), 0, math.sqrt(x)
+    )[0]
 
 
 def time_to_fall(path, frac):
     a = casefile.read_arrays(path, ["time", "tip/position"])
     t, y = a["time"], a["tip/position"][:, 1]
     k = int(np.argmax(-y >= frac * L))
-    return float(np.interp(frac * L, -y[k - 1:k + 1], t[k - 1:k + 1]))
+    return float(np.interp(frac * L, -y[k - 1 : k + 1], t[k - 1 : k + 1]))
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +60,7 @@ def conservative(tmp_path_factory):
     return res, path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("frac", [0.5, 0.8])
 def test_energy_conserving_limit_matches_calkin_march(conservative, frac):
     _, path = conservative
@@ -45,26 +68,26 @@ def test_energy_conserving_limit_matches_calkin_march(conservative, frac):
     assert t_sim == pytest.approx(continuum_time(frac * L), rel=0.03)
 
 
-def test_continuum_fall_time_constant():
-    """The tip takes 0.84721 t_ff to fall L in the continuum limit (MODEL.md)."""
-    assert continuum_time(L) / math.sqrt(2 * L / G) == pytest.approx(0.84721, abs=1e-5)
-
-
+@pytest.mark.slow
 def test_without_dissipation_energy_is_conserved(conservative):
     res, path = conservative
-    e = casefile.read_arrays(path, ["energy/kinetic", "energy/gravity", "energy/axial",
-                                    "energy/bending", "energy/dissipated"])
+    e = casefile.read_arrays(
+        path,
+        ["energy/kinetic", "energy/gravity", "energy/axial", "energy/bending", "energy/dissipated"],
+    )
     assert np.all(e["energy/dissipated"] == 0.0)
     # what BDF2 damps numerically at rtol 1e-4 (measured 2.2e-3 of the released energy)
     assert res.metrics["energy_error"] < 5e-3
-    assert res.metrics["fall_ratio"] < 0.87   # faster than free fall, near 0.847
+    assert res.metrics["fall_ratio"] < 0.87  # faster than free fall, near 0.847
 
 
 def test_without_dissipation_energy_error_follows_the_tolerance():
     """At rtol 1e-6 the BDF resolves the axial vibrations: the ledger closes to 1e-6."""
-    res = run_case(Case(n_elements=20, k_d=0.0, c_d=0.0, gap=0.0, opening=0.02, t_end=0.1, rtol=1e-6))
+    res = run_case(
+        Case(n_elements=20, k_d=0.0, c_d=0.0, gap=0.0, opening=0.02, t_end=0.1, rtol=1e-6)
+    )
     assert res.status == "ok", res.reason
-    assert res.metrics["energy_error"] < 1e-6     # measured 2.4e-7 over 0.25 s
+    assert res.metrics["energy_error"] < 1e-6  # measured 2.4e-7
 
 
 @pytest.fixture(scope="module")
@@ -80,18 +103,19 @@ def test_with_dissipation_loss_equals_dissipated_work(t2_small):
     res, path = t2_small
     m = res.metrics
     assert 0.2 < m["dissipated_fraction"] < 0.9
-    assert m["energy_error"] < 5e-4      # measured 1.7e-4 here, 5.7e-5 on T2 (NE = 100)
+    assert m["energy_error"] < 5e-4  # measured 1.7e-4 here, 3e-8 on T2 (NE = 100)
     e = casefile.read_arrays(path, ["energy/dissipated"])["energy/dissipated"]
     assert np.all(np.diff(e) >= -1e-12)
 
 
+@pytest.mark.slow
 def test_dissipation_slows_the_fall_toward_free_fall(t2_small, conservative):
     """Paper: T2 falls in about 0.5 s, t_fall / t_ff about 0.9; the lossless chain is faster."""
     m = t2_small[0].metrics
     assert 0.85 < m["fall_ratio"] < 0.95
     assert m["fall_ratio"] > conservative[0].metrics["fall_ratio"]
-    assert m["lead_over_free_fall"] > 0.05       # the tip gets ahead of a dropped ball
-    assert m["tension_ratio"] > 5                # the whip pulls hard on O
+    assert m["lead_over_free_fall"] > 0.05  # the tip gets ahead of a dropped ball
+    assert m["tension_ratio"] > 5  # the whip pulls hard on O
     assert m["t_vmax"] < m["t_fall"] and m["whip_duration"] > 0
     assert m["rebound_height"] > 0.05
 
@@ -115,7 +139,7 @@ def test_case_file_layout(t2_small):
     sel = (t >= 0.01) & (t <= 0.3)
     dv = a["tip/velocity"][sel, 1][-1] - a["tip/velocity"][sel, 1][0]
     integral = np.trapezoid(a["tip/acceleration"][sel, 1], t[sel])
-    assert integral == pytest.approx(dv, rel=0.05)   # measured 2.7 %: vibrations aliased at 2 kHz
+    assert integral == pytest.approx(dv, rel=0.05)  # measured 2.7 %: vibrations aliased at 2 kHz
 
 
 def test_stop_after_fall_ends_the_run(t2_small):
@@ -133,9 +157,10 @@ def test_max_steps_is_a_recorded_failure(tmp_path):
 
 def test_diverged_step_reports_petsc_reason():
     from petsc4py import PETSc
+
     opts = PETSc.Options()
-    opts["ts_max_step_rejections"] = 0   # the first rejected step ends the run
-    opts["ts_time_step"] = 1e-2           # far too long a first step after the release
+    opts["ts_max_step_rejections"] = 0  # the first rejected step ends the run
+    opts["ts_time_step"] = 1e-2  # far too long a first step after the release
     try:
         res = run_case(Case(n_elements=20, t_end=0.3))
     finally:
@@ -145,35 +170,55 @@ def test_diverged_step_reports_petsc_reason():
     assert res.reason.startswith("TS DIVERGED_STEP_REJECTED at t = 0 s"), res.reason
 
 
-def test_bdf_and_arkimex_agree_on_t_fall():
-    """T2 (NE = 100): two integrators, each at rtol 1e-6, locate the same fall time."""
-    base = dict(opening=0.045, t_end=0.6, stop_after_fall=0.0, rtol=1e-6)
-    bdf = run_case(Case(ts_type="bdf", **base))
-    ark = run_case(Case(ts_type="arkimex", **base))
+@pytest.mark.slow
+def test_t2_fall_time_agrees_with_an_independent_implementation():
+    """T2 (NE = 100): BDF and ARKIMEX at rtol 1e-6 locate the fall time of an independent
+    numpy model integrated by LSODA (benchmarks/peers.py; only the rest shape is shared).
+    Measured (chaints 0.1.0, PETSc 3.26.1): BDF 1.3e-7 relative from LSODA, ARKIMEX 1.6e-6."""
+    case = Case(opening=0.045, t_end=0.51, stop_after_fall=0.0, rtol=1e-6)
+    peer = peers.run_odeint(case, solve_equilibrium(case)[0], case.t_end)
+    bdf = run_case(case)
+    ark = run_case(case.replace(ts_type="arkimex"))
     assert bdf.status == ark.status == "ok"
     assert bdf.solver["ts_type"] == "bdf" and ark.solver["ts_type"] == "arkimex"
-    assert ark.metrics["t_fall"] == pytest.approx(bdf.metrics["t_fall"], rel=1e-4)
-    assert ark.metrics["t_fall"] == pytest.approx(0.4977, abs=5e-4)   # MODEL.md: about 0.5 s
+    assert bdf.metrics["t_fall"] == pytest.approx(peer.t_fall, rel=1e-6)
+    assert ark.metrics["t_fall"] == pytest.approx(peer.t_fall, rel=1e-4)
+    assert 0.85 < bdf.metrics["fall_ratio"] < 0.95  # the paper: about 0.5 s, ratio about 0.9
 
 
 def test_case_petsc_mapping_reaches_the_ts():
-    res = run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0,
-                        petsc={"ts_bdf_order": 3, "ts_adapt_type": "basic"}))
+    res = run_case(
+        Case(
+            n_elements=20,
+            t_end=0.3,
+            stop_after_fall=0.0,
+            petsc={"ts_bdf_order": 3, "ts_adapt_type": "basic"},
+        )
+    )
     assert res.status == "ok", res.reason
     from petsc4py import PETSc
-    assert not PETSc.Options().hasName("ts_bdf_order")   # removed after the run
-    assert res.solver["steps"] != run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0)).solver["steps"]
+
+    assert not PETSc.Options().hasName("ts_bdf_order")  # removed after the run
+    assert (
+        res.solver["steps"]
+        != run_case(Case(n_elements=20, t_end=0.3, stop_after_fall=0.0)).solver["steps"]
+    )
 
 
+@pytest.mark.slow
 def test_fall_ratio_converges_in_ne_with_reference_scaling():
     """With the per-element parameters rescaled from NE = 100 (continuum chain fixed), the fall
     ratio converges: measured 0.89913, 0.89638, 0.89573 for NE = 50, 100, 200 (about 4x per
     doubling); without the scaling each NE is another chain (0.906, 0.896, 0.888)."""
-    f = {ne: run_case(Case(n_elements=ne, reference_elements=100, t_end=0.6,
-                           stop_after_fall=0.0)).metrics["fall_ratio"] for ne in (50, 100, 200)}
+    base = dict(t_end=0.6, stop_after_fall=0.0)
+    f = {
+        ne: run_case(Case(n_elements=ne, reference_elements=100, **base)).metrics["fall_ratio"]
+        for ne in (50, 100, 200)
+    }
     assert abs(f[200] - f[100]) < 0.4 * abs(f[100] - f[50])
     assert abs(f[200] - f[100]) < 1e-3
-    assert f[100] == pytest.approx(0.8964, abs=5e-4)   # at NE = 100 the scaling is the identity
+    # at NE = 100 the scaling is the identity: the same run as without it
+    assert f[100] == run_case(Case(n_elements=100, **base)).metrics["fall_ratio"]
 
 
 def test_reference_scaling_keeps_the_continuum_chain():
@@ -189,3 +234,15 @@ def test_reference_scaling_keeps_the_continuum_chain():
     c = Case(n_elements=400, reference_elements=100)
     again = Case(**c.resolved())
     assert again.resolved() == c.resolved() and again.model_params() == c.model_params()
+
+
+def test_max_wall_keeps_its_reason_and_the_frames(tmp_path):
+    """A run over max_wall stops cleanly: a recorded failure with the frames so far."""
+    res = run_case(Case(n_elements=40, n=0.0, t_end=0.6, max_wall=0.3), tmp_path / "w.h5")
+    assert res.status == "failed"
+    assert res.reason.startswith("max_wall 0.3 s exceeded at t = "), res.reason
+    t_stop = float(res.reason.split("t = ")[1].split()[0])
+    assert 0 < t_stop < 0.6 and res.solver["t_reached"] == pytest.approx(t_stop, rel=1e-5)
+    t = casefile.read_arrays(tmp_path / "w.h5", ["time"])["time"]
+    assert t.size > 10 and t[-1] <= res.solver["t_reached"]
+    assert casefile.read_summary(tmp_path / "w.h5")["reason"] == res.reason

@@ -7,16 +7,27 @@ import json
 import numpy as np
 import pytest
 
-from chaints.case import InputError, make_case
-from chaints.study import (case_hash, case_json, estimated_cost, from_definition, load_study,
-                           make_study, parse_slice)
+from chaints.case import make_case
+from chaints.errors import InputError
+from chaints.study import (
+    case_hash,
+    case_json,
+    estimated_cost,
+    from_definition,
+    load_study,
+    make_study,
+    parse_slice,
+)
 
 from _sweeputil import chaints, write_study
 
 
 def test_product_expansion_order_and_coords(tmp_path):
-    s = make_study({"base": {"n_elements": 20}, "sweep": {"n": [0, 0.5, 1], "opening": [0.045, 0.087]}},
-                   base_dir=tmp_path, name="s")
+    s = make_study(
+        {"base": {"n_elements": 20}, "sweep": {"n": [0, 0.5, 1], "opening": [0.045, 0.087]}},
+        base_dir=tmp_path,
+        name="s",
+    )
     assert s.dims == ("n", "opening") and s.shape == (3, 2)
     assert len(s.cases) == 6
     # resolved values: n is a float key, so 0 -> 0.0
@@ -30,9 +41,16 @@ def test_product_expansion_order_and_coords(tmp_path):
 
 
 def test_zip_and_ranges(tmp_path):
-    s = make_study({"sweep": {"opening": {"start": 0.02, "stop": 0.2, "num": 3},
-                              "k_d": {"start": 1e4, "stop": 1e6, "num": 3, "log": True}},
-                    "combine": "zip"}, base_dir=tmp_path)
+    s = make_study(
+        {
+            "sweep": {
+                "opening": {"start": 0.02, "stop": 0.2, "num": 3},
+                "k_d": {"start": 1e4, "stop": 1e6, "num": 3, "log": True},
+            },
+            "combine": "zip",
+        },
+        base_dir=tmp_path,
+    )
     assert s.dims == ("case",) and s.shape == (3,)
     assert s.sweep["opening"] == pytest.approx([0.02, 0.11, 0.2])
     assert s.sweep["k_d"] == pytest.approx([1e4, 1e5, 1e6])
@@ -58,7 +76,7 @@ def test_case_hash_is_sha256_of_resolved_case():
     import hashlib
 
     a = make_case({"n": 1})
-    b = make_case({"n": 1.0, "k_contact": 9.21e5})   # k_contact resolved to k_c: same case
+    b = make_case({"n": 1.0, "k_contact": 9.21e5})  # k_contact resolved to k_c: same case
     assert case_hash(a) == case_hash(b)
     assert case_hash(a) == hashlib.sha256(case_json(a).encode()).hexdigest()[:12]
     assert json.loads(case_json(a)) == a.resolved()
@@ -70,7 +88,8 @@ def test_cost_model_orders_expensive_first():
     assert estimated_cost(make_case({"n_elements": 400})) > estimated_cost(cheap)
     assert estimated_cost(make_case({"n_elements": 25, "n": 0})) > estimated_cost(cheap)
     assert estimated_cost(make_case({"n_elements": 25, "t_end": 1.4})) > estimated_cost(
-        make_case({"n_elements": 25, "t_end": 0.7}))
+        make_case({"n_elements": 25, "t_end": 0.7})
+    )
 
 
 def test_slices_partition_the_study():
@@ -80,7 +99,7 @@ def test_slices_partition_the_study():
         idx = sorted(c.index for p in parts for c in p)
         assert idx == list(range(len(s.cases)))
     costs = [sum(c.cost for c in s.slice(k, 2)) for k in (1, 2)]
-    assert max(costs) / min(costs) < 1.5     # balanced by estimated cost
+    assert max(costs) / min(costs) < 1.5  # balanced by estimated cost
     assert parse_slice("2/4") == (2, 4)
     for bad in ("0/3", "4/3", "x", "1-3"):
         with pytest.raises(InputError):
@@ -97,9 +116,18 @@ BAD = {
     "range_without_num": ("sweep: {n: {start: 0, stop: 1}}\n", "missing 'num'"),
     "range_num_zero": ("sweep: {n: {start: 0, stop: 1, num: 0}}\n", "num: value 0"),
     "range_num_float": ("sweep: {n: {start: 0, stop: 1, num: 2.5}}\n", "num: value 2.5"),
-    "range_bad_key": ("sweep: {n: {start: 0, stop: 1, num: 3, step: 1}}\n", "unknown range key 'step'"),
-    "log_non_positive": ("sweep: {k_d: {start: 0, stop: 1e6, num: 3, log: true}}\n", "log: true needs"),
-    "value_out_of_range": ("sweep: {n: [0.5, 1.5]}\n", "key 'n': value 1.5 is not allowed: must be <= 1"),
+    "range_bad_key": (
+        "sweep: {n: {start: 0, stop: 1, num: 3, step: 1}}\n",
+        "unknown range key 'step'",
+    ),
+    "log_non_positive": (
+        "sweep: {k_d: {start: 0, stop: 1e6, num: 3, log: true}}\n",
+        "log: true needs",
+    ),
+    "value_out_of_range": (
+        "sweep: {n: [0.5, 1.5]}\n",
+        "key 'n': value 1.5 is not allowed: must be <= 1",
+    ),
     "wrong_type": ("sweep: {n_elements: [20, 2.5]}\n", "key 'n_elements': value 2.5"),
     "nested_value": ("sweep: {n: [[0, 1]]}\n", "sweep values must be numbers or strings"),
     "null_value": ("sweep: {max_wall: [null, 10]}\n", "value None is not allowed"),
@@ -126,22 +154,38 @@ def test_bad_study_in_process(tmp_path, name):
     assert expect in msg and "\n" not in msg and str(p) in msg
 
 
-@pytest.mark.parametrize("name", ["not_a_mapping", "unknown_case_key", "range_without_num",
-                                  "value_out_of_range", "bad_combine", "zip_unequal",
-                                  "duplicate_case", "base_file_missing", "yaml_syntax",
-                                  "log_non_positive", "null_value"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "not_a_mapping",
+        "unknown_case_key",
+        "range_without_num",
+        "value_out_of_range",
+        "bad_combine",
+        "zip_unequal",
+        "duplicate_case",
+        "base_file_missing",
+        "yaml_syntax",
+        "log_non_positive",
+        "null_value",
+    ],
+)
 def test_bad_study_cli_exit_2(tmp_path, name):
     text, expect = BAD[name]
     p = write_study(tmp_path, name, text)
     r = chaints("sweep", p)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("chaints: error:") and expect in lines[0], r.stderr
+    assert len(lines) == 1 and lines[0].startswith("chaints: error:") and expect in lines[0], (
+        r.stderr
+    )
     assert "Traceback" not in r.stderr
-    assert not (tmp_path / name).exists()          # nothing ran
+    assert not (tmp_path / name).exists()  # nothing ran
 
 
 @pytest.mark.mpi
+@pytest.mark.mpi
+@pytest.mark.petsc
 def test_bad_study_under_mpi_one_message(tmp_path):
     p = write_study(tmp_path, "bad", BAD["value_out_of_range"][0])
     r = chaints("sweep", p, ranks=2)
@@ -168,4 +212,4 @@ def test_shipped_studies_validate():
     assert load_study(root / "beadcount_sweep.yaml").sweep["n_elements"] == [25, 50, 100, 200, 400]
     assert len(load_study(root / "smoke.yaml").cases) == 4
     for p in root.glob("*sweep*.yaml"):
-        assert p.read_text().startswith("#")      # each says what question it answers
+        assert p.read_text().startswith("#")  # each says what question it answers

@@ -14,13 +14,19 @@ import pytest
 import xarray as xr
 import yaml
 
-from chaints.case import UNITS
-from chaints.metrics import METRICS
+from chaints.quantities import METRICS, PARAMETERS
 
-from _sweeputil import (CHAINTS, TINY_BASE, TINY_SWEEP, assert_same_metrics, chaints, env,
-                        write_study)
+from _sweeputil import (
+    CHAINTS,
+    TINY_BASE,
+    TINY_SWEEP,
+    assert_same_metrics,
+    chaints,
+    env,
+    write_study,
+)
 
-pytestmark = pytest.mark.mpi
+pytestmark = [pytest.mark.mpi, pytest.mark.petsc]
 SERIES = ("tip_y", "support_tension")
 
 
@@ -28,12 +34,18 @@ SERIES = ("tip_y", "support_tension")
 def tiny(tmp_path_factory):
     """The tiny study run once with mpiexec -n 2 (the reference of the other tests)."""
     folder = tmp_path_factory.mktemp("tiny")
-    study = write_study(folder, "tiny", {"title": "tiny test study", "base": TINY_BASE,
-                                         "sweep": TINY_SWEEP})
+    study = write_study(
+        folder, "tiny", {"title": "tiny test study", "base": TINY_BASE, "sweep": TINY_SWEEP}
+    )
     r = chaints("sweep", study, ranks=2)
     assert r.returncode == 0, r.stdout + r.stderr
-    return {"study": study, "folder": folder, "out": folder / "tiny", "run": r,
-            "ds": xr.open_dataset(folder / "tiny" / "tiny.nc").load()}
+    return {
+        "study": study,
+        "folder": folder,
+        "out": folder / "tiny",
+        "run": r,
+        "ds": xr.open_dataset(folder / "tiny" / "tiny.nc").load(),
+    }
 
 
 def test_mpi_sweep_dataset(tiny):
@@ -41,12 +53,13 @@ def test_mpi_sweep_dataset(tiny):
     assert dict(ds.sizes) == {"opening": 2, "n_elements": 2, "time": ds.sizes["time"]}
     assert list(ds.opening.values) == TINY_SWEEP["opening"]
     assert list(ds.n_elements.values) == TINY_SWEEP["n_elements"]
-    assert ds.n_elements.attrs["units"] == UNITS["n_elements"][0]
-    assert ds.opening.attrs["long_name"] == UNITS["opening"][1]
+    assert ds.n_elements.attrs["units"] == PARAMETERS["n_elements"][0]
+    assert ds.opening.attrs["long_name"] == PARAMETERS["opening"][1]
     assert (ds.status.values == "ok").all() and (ds.reason.values == "").all()
     for k, (units, long_name) in METRICS.items():
         assert ds[k].attrs == {"units": units, "long_name": long_name} or (
-            ds[k].attrs["units"] == units and ds[k].attrs["long_name"] == long_name)
+            ds[k].attrs["units"] == units and ds[k].attrs["long_name"] == long_name
+        )
     for k in ("t_fall", "fall_ratio", "tension_max", "y_tip_min", "v_tip_max"):
         assert np.isfinite(ds[k].values).all(), k
     assert ((ds.fall_ratio > 0.8) & (ds.fall_ratio < 1.0)).all()
@@ -69,6 +82,10 @@ def test_mpi_sweep_dataset(tiny):
     assert "chaints sweep" in a["history"] and "2 MPI ranks" in a["history"]
     assert a["study"] == tiny["study"].read_text()
     assert a["length"] == 1.512 and a["fps"] == 500.0 and a["stop_after_fall"] == 0.02
+    from petsc4py import PETSc
+
+    assert a["petsc_version"] == ".".join(map(str, PETSc.Sys.getVersion()))
+    assert a["mpi_library"].startswith("MPICH")
     # both ranks computed (the dynamic queue hands cases to rank 0 as well)
     assert "rank 0" in r.stdout and "rank 1" in r.stdout
     # per-case files named by hash, nothing temporary left
@@ -110,9 +127,13 @@ def test_rerun_skips_everything(tiny):
 
 def test_killed_sweep_resumes(tiny, tmp_path):
     out = tmp_path / "killed"
-    proc = subprocess.Popen([CHAINTS, "sweep", str(tiny["study"]), "-o", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env(),
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [CHAINTS, "sweep", str(tiny["study"]), "-o", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env(),
+        start_new_session=True,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("case-*.h5"))) < 2 and proc.poll() is None:
         time.sleep(0.02)
@@ -146,18 +167,24 @@ def test_restart_recomputes(tiny, tmp_path):
 
 
 def test_failed_case_is_recorded_and_others_finish(tmp_path):
-    study = write_study(tmp_path, "fails", {
-        "base": TINY_BASE, "combine": "zip",
-        "sweep": {"max_steps": [30, 500000, 500000], "opening": [0.045, 0.045, 0.087]}})
+    study = write_study(
+        tmp_path,
+        "fails",
+        {
+            "base": TINY_BASE,
+            "combine": "zip",
+            "sweep": {"max_steps": [30, 500000, 500000], "opening": [0.045, 0.045, 0.087]},
+        },
+    )
     r = chaints("sweep", study, ranks=2)
-    assert r.returncode == 1, r.stderr                 # a failed case: exit 1, dataset written
+    assert r.returncode == 1, r.stderr  # a failed case: exit 1, dataset written
     ds = xr.open_dataset(tmp_path / "fails" / "fails.nc")
     assert dict(ds.sizes)["case"] == 3 and ds.max_steps.dims == ("case",)
     assert list(ds.status.values) == ["failed", "ok", "ok"]
     assert "max_steps 30 reached" in ds.reason.values[0]
     assert np.isfinite(ds.fall_ratio.values[1:]).all()
-    assert np.isfinite(ds.tip_y.values[0]).sum() > 0    # the part it did compute is kept
-    assert "max_steps 30 reached" in r.stdout           # summary table
+    assert np.isfinite(ds.tip_y.values[0]).sum() > 0  # the part it did compute is kept
+    assert "max_steps 30 reached" in r.stdout  # summary table
     # the failure is a complete record: a rerun does not recompute it
     r2 = chaints("sweep", study)
     assert "3 already done, 0 to run" in r2.stderr and r2.returncode == 1
@@ -165,15 +192,30 @@ def test_failed_case_is_recorded_and_others_finish(tmp_path):
 
 def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
     out = tmp_path / "sliced"
-    procs = [subprocess.Popen([CHAINTS, "sweep", str(tiny["study"]), "-o", str(out),
-                               "--slice", f"{k}/2", "--no-progress"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env())
-             for k in (1, 2)]
+    procs = [
+        subprocess.Popen(
+            [
+                CHAINTS,
+                "sweep",
+                str(tiny["study"]),
+                "-o",
+                str(out),
+                "--slice",
+                f"{k}/2",
+                "--no-progress",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env(),
+        )
+        for k in (1, 2)
+    ]
     for p in procs:
         so, se = p.communicate(timeout=300)
         assert p.returncode == 0, se
         assert "chaints merge" in so
-    assert not (out / "tiny.nc").exists()               # slices leave the dataset to merge
+    assert not (out / "tiny.nc").exists()  # slices leave the dataset to merge
     assert len(list(out.glob("case-*.h5"))) == 4
     r = chaints("merge", out)
     assert r.returncode == 0, r.stderr
@@ -201,16 +243,70 @@ sys.exit(main(["sweep", sys.argv[1], "-o", sys.argv[2], "--no-progress"]))
 
 @pytest.mark.parametrize("bad_rank", [0, 1])
 def test_exception_on_a_rank_aborts_instead_of_hanging(tiny, tmp_path, bad_rank):
-    from _sweeputil import MPIEXEC
     import sys
+
+    from _sweeputil import MPIEXEC
 
     script = tmp_path / "abort.py"
     script.write_text(ABORT_SCRIPT.replace("{bad_rank}", str(bad_rank)))
     t0 = time.time()
-    r = subprocess.run([MPIEXEC, "-n", "2", sys.executable, str(script), str(tiny["study"]),
-                        str(tmp_path / "out")], capture_output=True, text=True, timeout=120,
-                       env=env())
+    r = subprocess.run(
+        [
+            MPIEXEC,
+            "-n",
+            "2",
+            sys.executable,
+            str(script),
+            str(tiny["study"]),
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env(),
+    )
     assert r.returncode != 0
     assert f"fatal error on rank {bad_rank}" in r.stderr and "injected driver bug" in r.stderr
     assert time.time() - t0 < 60
     assert not (tmp_path / "out" / "tiny.nc").exists()
+
+
+API_SCRIPT = """
+import sys
+from pathlib import Path
+from mpi4py import MPI
+import chaints
+
+world = MPI.COMM_WORLD
+colour = world.Get_rank() // 2            # ranks 0, 1 share one study; rank 2 runs it alone
+comm = world.Split(colour, world.Get_rank())
+study = chaints.load_study(sys.argv[1])
+res = chaints.run_study(study, comm=comm, output=Path(sys.argv[2]) / f"group{colour}",
+                        progress="none", history="api test")
+print(f"rank {world.Get_rank()}: {res.cases} cases, {res.failed} failed, {res.dataset}")
+"""
+
+
+def test_run_study_from_python_on_any_communicator(tiny, tmp_path):
+    """chaints.run_study on sub-communicators of 2 ranks and of 1 rank (3 ranks in all):
+    each group writes the same dataset as the CLI sweep."""
+    import sys
+
+    from _sweeputil import MPIEXEC
+
+    script = tmp_path / "api.py"
+    script.write_text(API_SCRIPT)
+    r = subprocess.run(
+        [MPIEXEC, "-n", "3", sys.executable, str(script), str(tiny["study"]), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env(),
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    for rank, group in ((0, 0), (1, 0), (2, 1)):  # every rank gets the result
+        nc = tmp_path / f"group{group}" / "tiny.nc"
+        assert f"rank {rank}: 4 cases, 0 failed, {nc}" in r.stdout
+        ds = xr.open_dataset(nc)
+        assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES, "steps"])
+        assert ds.attrs["history"] == "api test"

@@ -1,0 +1,93 @@
+"""Names, units and long names of every quantity chaints reads or writes.
+
+Pure data, shared by the schema, the case file, the dataset and the figures
+(units in CF/UDUNITS syntax). The model itself is documented in docs/model.md.
+"""
+
+from __future__ import annotations
+
+#: case keys (the model's and the solver's) -> (units, long_name)
+PARAMETERS: dict[str, tuple[str, str]] = {
+    "length": ("m", "chain length L"),
+    "mass": ("kg", "chain mass M"),
+    "n_elements": ("1", "number of elements NE"),
+    "k_c": ("N m-1", "axial stiffness in tension K_so"),
+    "k_contact": ("N m-1", "axial stiffness in contact K_sc"),
+    "axial_law": ("", "axial spring law"),
+    "gap": ("m", "gap (play) per element d_max"),
+    "c1": ("1", "sharpness of the smooth gap indicator c1"),
+    "k_d": ("N", "axial dashpot coefficient k_d"),
+    "v_ref": ("m s-1", "reference elongation rate"),
+    "c_c": ("N m rad-1", "bending stiffness c_c"),
+    "c_d": ("N m", "rotational dashpot coefficient c_d"),
+    "n": ("1", "dissipation exponent n (0 Coulomb, 1 viscous)"),
+    "eps": ("1", "regularisation of the power-law dashpots"),
+    "c_air": ("kg m-1", "quadratic air drag coefficient"),
+    "g": ("m s-2", "gravitational acceleration"),
+    "opening": ("m", "opening d_o between O and P"),
+    "reference_elements": ("1", "NE for which the per-element parameters are given"),
+    "omega_ref": ("rad s-1", "reference rate of the rotational dashpot"),
+    "t_end": ("s", "end time"),
+    "stop_after_fall": ("s", "time simulated after t_fall"),
+    "fps": ("s-1", "output frame rate"),
+    "ts_type": ("", "PETSc TS type"),
+    "rtol": ("1", "relative tolerance of the time integrator"),
+    "atol": ("1", "absolute tolerance of the time integrator"),
+    "max_steps": ("1", "maximum number of time steps"),
+    "max_wall": ("s", "maximum wall time of the run"),
+}
+
+#: the model's keys (docs/model.md, parameter table), in the kernels' order
+MODEL_KEYS = (
+    "length",
+    "mass",
+    "n_elements",
+    "k_c",
+    "k_contact",
+    "axial_law",
+    "gap",
+    "c1",
+    "k_d",
+    "v_ref",
+    "c_c",
+    "c_d",
+    "n",
+    "eps",
+    "c_air",
+    "g",
+    "opening",
+)
+
+#: phase metrics of one run (paper section 4) -> (units, long_name)
+METRICS: dict[str, tuple[str, str]] = {
+    "t_fall": ("s", "fall time: tip vertical velocity first turns positive"),
+    "fall_ratio": ("1", "t_fall / sqrt(2 L / g)"),
+    "y_tip_min": ("m", "tip height at t_fall (its lowest point during the fall)"),
+    "v_tip_max": ("m s-1", "peak tip speed before t_fall"),
+    "t_vmax": ("s", "time of peak tip speed"),
+    "a_tip_max": ("m s-2", "peak tip acceleration magnitude"),
+    "t_amax": ("s", "time of peak tip acceleration"),
+    "tension_max": ("N", "peak force on the support |F_O|"),
+    "t_tension_max": ("s", "time of peak |F_O|"),
+    "tension_ratio": ("1", "tension_max / (M g)"),
+    "fx_max": ("N", "peak horizontal support force |F_Ox|"),
+    "t_fx_max": ("s", "time of peak |F_Ox|"),
+    "fy_max": ("N", "peak vertical support force |F_Oy|"),
+    "t_fy_max": ("s", "time of peak |F_Oy|"),
+    "whip_duration": ("s", "t_fall - t_vmax"),
+    "lead_over_free_fall": ("1", "largest (y_ff - y_tip) / L before t_fall"),
+    "rebound_height": ("m", "highest tip rise after t_fall above y_tip_min"),
+    "dissipated_fraction": ("1", "dissipated work at t_fall over released potential energy"),
+    "energy_error": ("1", "max |E(t) + W_d(t) - E(0)| over released potential energy"),
+}
+
+#: solver statistics of one run that the dataset carries -> (units, long_name)
+SOLVER_STATS: dict[str, tuple[str, str]] = {
+    "steps": ("1", "accepted time steps"),
+    "rejected_steps": ("1", "rejected time steps"),
+    "snes_iterations": ("1", "nonlinear (SNES) iterations"),
+    "ksp_iterations": ("1", "linear (KSP) iterations"),
+    "function_evals": ("1", "IFunction evaluations"),
+    "jacobian_evals": ("1", "IJacobian evaluations"),
+    "wall_time": ("s", "wall time of the case"),
+}
