@@ -10,6 +10,7 @@ has put the options in place, and ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import math
 import sys
@@ -289,6 +290,8 @@ COMMANDS: dict[str, tuple[Callable, Callable]] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    if not faulthandler.is_enabled():  # a crash in a compiled kernel prints the Python stack
+        faulthandler.enable(sys.__stderr__)
     ours, petsc_args = split_petsc_args(list(sys.argv[1:] if argv is None else argv))
     parser = _Parser(
         prog="chaints",

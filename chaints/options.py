@@ -41,6 +41,9 @@ def init(petsc_args: Sequence[str] = ()) -> None:
 
     MPI is started by mpi4py first, with ``MPI_THREAD_MULTIPLE``: PETSc would
     start it without threads, and the sweep's coordinator runs in a thread.
+    PETSc's signal handler is off (``-no_signal_handler``): it turned SIGTERM
+    from ``scancel`` into an MPI_Abort that srun ignored for 30 s, and Python
+    reports crashes itself (``faulthandler``, enabled by the command line).
     """
     import petsc4py
     from mpi4py import MPI  # noqa: F401
@@ -51,4 +54,4 @@ def init(petsc_args: Sequence[str] = ()) -> None:
 
             PETSc.Options().insertString(" ".join(petsc_args))
         return
-    petsc4py.init(["chaints", *petsc_args])
+    petsc4py.init(["chaints", "-no_signal_handler", *petsc_args])
