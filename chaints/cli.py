@@ -17,7 +17,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .errors import EXIT_FAILED, EXIT_INPUT, EXIT_OK, InputError
+from .errors import EXIT_FAILED, EXIT_INCOMPLETE, EXIT_INPUT, EXIT_OK, InputError
 from .options import init, split_petsc_args
 from .provenance import history_line
 
@@ -255,7 +255,7 @@ def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
         slice_spec=args.slice_spec,
         progress=args.progress,
     )
-    return EXIT_FAILED if res.failed else EXIT_OK
+    return EXIT_FAILED if res.failed else EXIT_INCOMPLETE if res.deferred else EXIT_OK
 
 
 def _add_merge(sub) -> None:
@@ -281,11 +281,38 @@ def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
+def _add_status(sub) -> None:
+    p = sub.add_parser(
+        "status",
+        help="done, failed and remaining cases of a sweep's output folder",
+        description="Report a study's output folder without running anything: cases done "
+        "(ok, failed with their reasons), cases remaining and the core-hours they need "
+        "(estimated from the cases already done).",
+    )
+    p.add_argument("output_dir", type=Path, help="the sweep's output folder")
+    p.add_argument("--study", type=Path, help="study file (default: the one stored in the folder)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    if petsc_args:
+        raise InputError(f"status: unknown option {petsc_args[0]}")
+    from dataclasses import asdict
+
+    from .status import format_status, study_status
+    from .store import read_study
+
+    st = study_status(read_study(args.output_dir, args.study))
+    print(json.dumps(asdict(st)) if args.json else format_status(st))
+    return EXIT_OK
+
+
 COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "run": (_add_run, _cmd_run),
     "plot": (_add_plot, _cmd_plot),
     "sweep": (_add_sweep, _cmd_sweep),
     "merge": (_add_merge, _cmd_merge),
+    "status": (_add_status, _cmd_status),
 }
 
 

@@ -32,10 +32,10 @@ import xarray as xr
 
 from . import __version__, casefile
 from .atomicfile import atomic_path
-from .errors import InputError
+from .ledger import Entry
 from .quantities import METRICS, PARAMETERS, SOLVER_STATS
-from .store import case_path, done_summary
-from .study import Study, from_definition, load_study
+from .store import Results, adopt_flat_layout, case_path, read_study
+from .study import Study, StudyCase
 
 #: versions each case file records (:func:`chaints.run.versions`); the dataset says which ran
 VERSION_KEYS = (
@@ -64,24 +64,71 @@ def build(
     petsc_options: list[str] | None = None,
     path: str | Path | None = None,
 ) -> Path:
-    """Write the study's dataset from its case files; returns its path."""
-    out = Path(path) if path is not None else dataset_path(study)
-    dims, shape = study.dims, study.shape
-    cases = study.cases
-    flat = {
-        sc.index: (sc.sweep_index if study.combine == "product" else (sc.index,)) for sc in cases
-    }
+    """Write the study's dataset from its output folder; returns its path.
 
-    # 1. summaries (small) and the union of frame times
-    summaries: dict[int, dict | None] = {}
+    Each case comes from the ledger when it holds a record of the case file
+    on disk (:class:`chaints.store.Results`), else from the case file. The
+    time series are written one ledger file (or case file) at a time, so
+    memory does not grow with the number of cases.
+    """
+    out = Path(path) if path is not None else dataset_path(study)
+    results = Results(study)
+    found = {sc.index: results.lookup(sc) for sc in study.cases}
+    times = _frame_times(study, results, found)
+    ds = _summary_dataset(study, found, times, history, petsc_options)
+    with atomic_path(out) as tmp:
+        encoding = {k: {"_FillValue": None} for k in ds.coords}
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
+        _append_series(tmp, study, results, found, times)
+    return out
+
+
+def _position(study: Study, sc: StudyCase) -> tuple[int, ...]:
+    return sc.sweep_index if study.combine == "product" else (sc.index,)
+
+
+def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
+    """{time, tip_y, support_tension} of one case file."""
+    a = casefile.read_arrays(case_path(study, sc), ["time", "tip/position", "support/force"])
+    out = {"time": a.get("time", np.zeros(0))}
+    if "tip/position" in a:
+        out["tip_y"] = a["tip/position"][:, 1]
+    if "support/force" in a:
+        out["support_tension"] = np.hypot(a["support/force"][:, 0], a["support/force"][:, 1])
+    return out
+
+
+def _series(study: Study, results: Results, found: dict) -> Any:
+    """(study case, its series) of every done case: the ledger's by file, then case files."""
+    by_entry: dict[Entry, StudyCase] = {}
+    for sc in study.cases:
+        entry, summary = found[sc.index]
+        if entry is not None:
+            by_entry[entry] = sc
+        elif summary is not None:
+            yield sc, _file_series(study, sc)
+    for entry, data in results.ledger.series(list(by_entry)):
+        yield by_entry[entry], data
+
+
+def _frame_times(study: Study, results: Results, found: dict) -> np.ndarray:
+    """The union of every done case's frame times (rounded to match across cases)."""
     times = np.zeros(0)
-    for sc in cases:
-        s = done_summary(study, sc)
-        summaries[sc.index] = s
-        if s is not None:
-            t = casefile.read_arrays(case_path(study, sc), ["time"]).get("time")
-            if t is not None and t.size:
-                times = np.union1d(times, np.round(t, TIME_DECIMALS))
+    pending: list[np.ndarray] = []
+    for _, data in _series(study, results, found):
+        if data["time"].size:
+            pending.append(np.round(data["time"], TIME_DECIMALS))
+        if len(pending) >= 256:
+            times = np.union1d(times, np.concatenate(pending))
+            pending = []
+    return np.union1d(times, np.concatenate(pending)) if pending else times
+
+
+def _summary_dataset(
+    study: Study, found: dict, times: np.ndarray, history: str, petsc_options: list[str] | None
+) -> xr.Dataset:
+    """Every variable but the time series, with CF attributes."""
+    dims, shape, cases = study.dims, study.shape, study.cases
 
     def grid(fill, dtype):
         return np.full(shape, fill, dtype=dtype)
@@ -91,9 +138,9 @@ def build(
     reason = grid("no complete case file", object)
     files = grid("", object)
     for sc in cases:
-        at = flat[sc.index]
-        files[at] = sc.filename
-        s = summaries[sc.index]
+        at = _position(study, sc)
+        files[at] = case_path(study, sc).relative_to(study.output).as_posix()
+        s = found[sc.index][1]
         if s is None:
             continue
         status[at], reason[at] = s["status"], s["reason"]
@@ -125,7 +172,7 @@ def build(
     for k, (units, long_name) in SOLVER_STATS.items():
         vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
     vars_["case_file"] = xr.Variable(
-        dims, files, {"long_name": "case file (HDF5) in the output folder"}
+        dims, files, {"long_name": "case file (HDF5), relative to the output folder"}
     )
 
     # resolved parameters that are not swept: global attributes when constant
@@ -136,7 +183,7 @@ def build(
         "source": f"chaints {__version__}",
         "references": "Markou et al., Int. J. Non-Linear Mech. (2023), "
         "doi:10.1016/j.ijnonlinmec.2022.104257",
-        **_versions(summaries.values()),
+        **_versions(s for _, s in found.values()),
         "study_name": study.name,
         "combine": study.combine,
         "petsc_options": json.dumps(list(petsc_options or [])),
@@ -152,30 +199,26 @@ def build(
         else:  # follows a swept key (k_contact defaults to k_c): a variable
             arr = grid(np.nan, float)
             for sc, v in zip(cases, vals, strict=True):
-                arr[flat[sc.index]] = math.nan if v is None else v
+                arr[_position(study, sc)] = math.nan if v is None else v
             units, long_name = PARAMETERS.get(key, ("", key))
             vars_[key] = xr.Variable(dims, arr, {"units": units, "long_name": long_name})
-
-    ds = xr.Dataset(vars_, coords=coords, attrs=attrs)
-    with atomic_path(out) as tmp:
-        encoding = {k: {"_FillValue": None} for k in coords}
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
-        _append_series(tmp, study, flat, summaries, times)
-    return out
+    return xr.Dataset(vars_, coords=coords, attrs=attrs)
 
 
 def _versions(summaries) -> dict[str, str]:
-    """Each of :data:`VERSION_KEYS` over the cases' files ("; "-joined when they differ)."""
+    """Each of :data:`VERSION_KEYS` over the cases ("; "-joined when they differ)."""
     seen: dict[str, set[str]] = {k: set() for k in VERSION_KEYS}
     for s in summaries:
         for k in VERSION_KEYS:
-            if s is not None and s["attrs"].get(k) is not None:
-                seen[k].add(str(s["attrs"][k]))
+            if s is not None and s["versions"].get(k) is not None:
+                seen[k].add(str(s["versions"][k]))
     return {k: "; ".join(sorted(v)) or "unknown" for k, v in seen.items()}
 
 
-def _append_series(tmp: str, study: Study, flat: dict, summaries: dict, times: np.ndarray) -> None:
-    """Add ``tip_y`` and ``support_tension`` case by case (one trajectory in memory at a time)."""
+def _append_series(
+    tmp: Path, study: Study, results: Results, found: dict, times: np.ndarray
+) -> None:
+    """Add ``tip_y`` and ``support_tension``, streamed from the ledger and the case files."""
     with netCDF4.Dataset(tmp, "a") as nc:
         dims = (*study.dims, "time")
         chunks = [1] * len(study.dims) + [max(1, len(times))]
@@ -192,66 +235,28 @@ def _append_series(tmp: str, study: Study, flat: dict, summaries: dict, times: n
             )
             v.units, v.long_name = units, long_name
             var[name] = v
-        for sc in study.cases:
-            if summaries[sc.index] is None or not len(times):
+        if not len(times):
+            return
+        for sc, data in _series(study, results, found):
+            if not data["time"].size:
                 continue
-            arr = casefile.read_arrays(
-                case_path(study, sc), ["time", "tip/position", "support/force"]
-            )
-            if "time" not in arr or not arr["time"].size:
-                continue
-            pos = np.searchsorted(times, np.round(arr["time"], TIME_DECIMALS))
-            at = tuple(flat[sc.index])
-            for name, values in (
-                ("tip_y", arr.get("tip/position")),
-                ("support_tension", arr.get("support/force")),
-            ):
-                if values is None:
-                    continue
-                values = values[:, 1] if name == "tip_y" else np.hypot(values[:, 0], values[:, 1])
-                row = np.full(len(times), np.nan)
-                row[pos] = values
-                var[name][at] = row
+            pos = np.searchsorted(times, np.round(data["time"], TIME_DECIMALS))
+            at = _position(study, sc)
+            for name in SERIES:
+                if name in data:
+                    row = np.full(len(times), np.nan)
+                    row[pos] = data[name]
+                    var[name][at] = row
 
 
 def merge(
     output_dir: str | Path, *, history: str, study_file: str | Path | None = None
 ) -> tuple[Path, Study]:
-    """Rebuild the dataset of the study in ``output_dir`` from its case files alone.
+    """Rebuild the dataset of the study in ``output_dir`` from its records and case files.
 
-    The study is the one stored in the most recently written complete case
-    file (``study_definition`` and ``study`` attributes), unless
-    ``study_file`` names it.
+    The study is ``study_file`` if given, else the one the folder stores
+    (:func:`chaints.store.read_study`).
     """
-    output_dir = Path(output_dir)
-    if not output_dir.is_dir():
-        raise InputError(f"{output_dir}: no such folder")
-    if study_file is not None:
-        study = load_study(study_file, output=output_dir)
-    else:
-        newest = None
-        for p in output_dir.glob("case-*.h5"):
-            if not casefile.is_complete(p):
-                continue
-            try:
-                attrs = casefile.read_summary(p)["attrs"]
-            except (OSError, KeyError, ValueError):
-                continue
-            if "study_definition" not in attrs:
-                continue
-            key = p.stat().st_mtime
-            if newest is None or key > newest[0]:
-                newest = (key, attrs)
-        if newest is None:
-            raise InputError(
-                f"{output_dir}: no complete case file of a chaints sweep "
-                "(case-*.h5 with a study_definition attribute)"
-            )
-        attrs = newest[1]
-        study = from_definition(
-            json.loads(attrs["study_definition"]),
-            output=output_dir,
-            text=attrs.get("study", ""),
-            source=str(output_dir),
-        )
+    adopt_flat_layout(output_dir)
+    study = read_study(output_dir, study_file)
     return build(study, history=history), study

@@ -6,8 +6,9 @@ command line turns it (and a simulation's failure) into an exit status.
 
 from __future__ import annotations
 
-#: exit status of every ``chaints`` command: done, a simulation failed, bad input
-EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+#: exit status of every ``chaints`` command: done, a simulation failed, bad input, and
+#: (a sweep) stopped with cases left for a rerun
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
 
 
 class InputError(ValueError):

@@ -22,12 +22,17 @@ def _hms(seconds: float) -> str:
     )
 
 
+LOG_INTERVAL = 1.0  # seconds between log lines of cases that went well
+
+
 class Progress:
     """Done/total, failed, elapsed and ETA; a tqdm bar on a terminal, log lines otherwise.
 
     The ETA weighs the cases by their estimated cost (the longest run first).
-    ``mode`` is "auto", "bar", "log" or "none". Thread-safe: the coordinator
-    thread and rank 0's own worker both report.
+    ``mode`` is "auto", "bar", "log" or "none". In log mode every case that
+    is not ok gets a line, the others one line per :data:`LOG_INTERVAL` at
+    most (a batch log of 10^5 fast cases stays readable). Thread-safe: the
+    coordinator thread and rank 0's own worker both report.
     """
 
     def __init__(
@@ -43,7 +48,7 @@ class Progress:
         self.total_cost = sum(self.cost.values()) or 1.0
         self.done = self.failed = 0
         self.done_cost = 0.0
-        self.t0 = time.perf_counter()
+        self.t0 = self.last_line = time.perf_counter()
         self.lock = threading.Lock()
         self.bar = None
         if mode == "bar" and self.total:
@@ -60,7 +65,7 @@ class Progress:
     def update(self, rec: dict[str, Any]) -> None:
         with self.lock:
             self.done += 1
-            self.failed += rec["status"] != "ok"
+            self.failed += rec["status"] == "failed"
             self.done_cost += self.cost.get(rec["index"], 0.0)
             if not self.enabled:
                 return
@@ -69,9 +74,14 @@ class Progress:
                 self.bar.set_postfix(failed=self.failed, eta=_hms(self.eta()), refresh=False)
                 self.bar.update(1)
                 if rec["status"] != "ok":
-                    self.bar.write(f"  failed: {label}: {rec['reason']}")
+                    self.bar.write(f"  {rec['status']}: {label}: {rec['reason']}")
                 return
-            el = time.perf_counter() - self.t0
+            now = time.perf_counter()
+            quiet = rec["status"] == "ok" and self.done < self.total
+            if quiet and self.done > 10 and now - self.last_line < LOG_INTERVAL:
+                return
+            self.last_line = now
+            el = now - self.t0
             line = (
                 f"[{self.done}/{self.total}] failed {self.failed}, elapsed {_hms(el)}, "
                 f"ETA {_hms(self.eta())} | {label}: "

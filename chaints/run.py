@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +26,19 @@ from .problem import integrate
 
 @dataclass
 class CaseResult:
-    """Outcome of one case: ``status`` is "ok" or "failed", ``reason`` says why."""
+    """Outcome of one case: ``status`` is "ok" or "failed", ``reason`` says why.
+
+    ``series`` holds the frame times and the tip height and support tension
+    at them (``time``, ``tip_y``, ``support_tension``), the time series a
+    sweep's dataset carries; empty when the run produced no frames.
+    """
 
     status: str
     reason: str
     metrics: dict[str, float]
     solver: dict[str, Any]
     path: Path | None = None
+    series: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def run_case(
@@ -88,7 +94,17 @@ def run_case(
             extra_attrs=attrs,
             effective=case.model_params(),
         )
-    return CaseResult(status=status, reason=reason, metrics=values, solver=solver, path=path)
+    series = {}
+    if arrays:
+        force = arrays["support/force"]
+        series = {
+            "time": arrays["time"],
+            "tip_y": arrays["tip/position"][:, 1],
+            "support_tension": np.hypot(force[:, 0], force[:, 1]),
+        }
+    return CaseResult(
+        status=status, reason=reason, metrics=values, solver=solver, path=path, series=series
+    )
 
 
 def versions() -> dict[str, str]:

@@ -64,12 +64,29 @@ def estimated_cost(case: Case) -> float:
     the run stops after the fall), and Coulomb-like dissipation (n near 0)
     makes the system much stiffer: exp(3 (1 - n)^2), i.e. about 20 times
     n = 1 at n = 0 (measured on studies/n_sweep.yaml, NE = 100: n = 1, 0.75,
-    0.5, 0.25, 0 took about 8, 11, 12, 50, 150 s). Only the ordering matters.
+    0.5, 0.25, 0 took about 8, 11, 12, 50, 150 s). In seconds: times
+    :func:`seconds_per_cost`.
     """
     t_sim = case.t_end
     if case.stop_after_fall is not None:
         t_sim = min(t_sim, 0.95 * case.free_fall_time + case.stop_after_fall)
     return case.n_elements**1.5 * t_sim * math.exp(3.0 * (1.0 - case.n) ** 2)
+
+
+#: Seconds of one core per unit of :func:`estimated_cost`, measured here (chaints 0.1.0,
+#: whole case with its file): 2.0e-3 for NE = 20 cases stopped 20 ms after the fall (start-up
+#: dominates), 7.0e-4 for T2 (NE = 100), 9.5e-4 for T2 at n = 0. The largest, for a first guess.
+SECONDS_PER_COST = 2.0e-3
+
+
+def seconds_per_cost(samples: list[tuple[float, float]], quantile: float = 0.5) -> float:
+    """Seconds per cost unit from (estimated cost, wall seconds) of finished cases.
+
+    The ``quantile`` of the ratios (0.5 for an estimate, 0.9 where a short
+    guess is costly); :data:`SECONDS_PER_COST` when there are none.
+    """
+    ratios = [w / c for c, w in samples if c > 0 and math.isfinite(w) and w > 0]
+    return float(np.quantile(ratios, quantile)) if ratios else SECONDS_PER_COST
 
 
 @dataclass(frozen=True)

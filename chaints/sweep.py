@@ -32,21 +32,33 @@ from typing import Any
 from mpi4py import MPI
 
 from . import casefile, metrics, options
+from .batchjob import end_time
 from .dataset import build
 from .errors import InputError
+from .ledger import FOLDER as LEDGER_FOLDER
+from .ledger import LedgerWriter
 from .progress import Progress, format_table
 from .provenance import history_line
 from .queue import abort, quiet_barrier, run_queue
-from .run import run_case
+from .run import run_case, versions
 from .state import warm_up
-from .store import case_attrs, case_path, clean_stale, done_summary, is_done
-from .study import Study, StudyCase, by_cost, load_study, parse_slice
+from .store import (
+    Results,
+    adopt_flat_layout,
+    case_attrs,
+    case_path,
+    clean_stale,
+    write_study_file,
+)
+from .study import Study, StudyCase, by_cost, load_study, parse_slice, seconds_per_cost
 
 
 @dataclasses.dataclass
 class SweepResult:
     """Outcome of :func:`run_study`, the same on every rank (``rows`` on rank 0 only).
 
+    ``deferred`` counts the cases not started because the batch job would
+    have ended first (:mod:`chaints.batchjob`): a rerun computes them.
     ``rows`` has one record per case of the study (or slice): ``case``,
     ``file``, ``status``, ``reason``, ``rank``, ``wall``, ``skipped``,
     ``fall_ratio``.
@@ -55,34 +67,43 @@ class SweepResult:
     cases: int
     ran: int
     failed: int
+    deferred: int
     dataset: Path | None
     rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
 
-def run_one(study: Study, sc: StudyCase, petsc_args: list[str], rank: int) -> dict[str, Any]:
-    """Run one case into its file; a small record of the outcome for rank 0."""
+def run_one(
+    study: Study, sc: StudyCase, petsc_args: list[str], rank: int, ledger: LedgerWriter
+) -> dict[str, Any]:
+    """Run one case into its file and the rank's ledger; a small record of it for rank 0."""
     path = case_path(study, sc)
     t0 = time.perf_counter()
-    values: dict[str, float] = {}
     try:
         res = run_case(sc.case, path, extra_attrs=case_attrs(study, sc, petsc_args))
-        status, reason, values = res.status, res.reason, res.metrics
+        status, reason, values, solver, series = (
+            res.status,
+            res.reason,
+            res.metrics,
+            res.solver,
+            res.series,
+        )
     except Exception as err:  # run_case itself failed (e.g. writing): record it, go on
-        status = "failed"
-        reason = f"{type(err).__name__}: {err}"
+        status, reason, values, series = "failed", f"{type(err).__name__}: {err}", {}, {}
+        solver = {"wall_time": time.perf_counter() - t0}
         try:
             casefile.write(
                 path,
                 params=sc.case.resolved(),
                 arrays={},
                 metrics=metrics.undefined(),
-                solver={"wall_time": time.perf_counter() - t0},
+                solver=solver,
                 status=status,
                 reason=reason,
                 extra_attrs=case_attrs(study, sc, petsc_args),
             )
         except Exception:
             pass
+    ledger.add(sc.hash, path, status, reason, values, solver, series)
     return {
         "index": sc.index,
         "status": status,
@@ -94,9 +115,44 @@ def run_one(study: Study, sc: StudyCase, petsc_args: list[str], rank: int) -> di
     }
 
 
-def _skipped_row(study: Study, sc: StudyCase) -> dict[str, Any]:
-    s = done_summary(study, sc)
-    if s is None:
+class CaseRunner:
+    """One rank's worker: runs the cases the queue hands it, none that would outlast the job.
+
+    Before a case it predicts the case's wall time from its estimated cost
+    and the 90th percentile of this rank's seconds per cost so far; a case
+    that would end after the job's end time (:func:`chaints.batchjob.end_time`)
+    is deferred, not started: nothing is written and a rerun computes it.
+    """
+
+    def __init__(self, study: Study, petsc_args: list[str], rank: int, end: float | None) -> None:
+        self.study = study
+        self.petsc_args = petsc_args
+        self.rank = rank
+        self.end = end
+        self.ledger = LedgerWriter(study.output / LEDGER_FOLDER, versions())
+        self.samples: list[tuple[float, float]] = []
+
+    def __call__(self, sc: StudyCase) -> dict[str, Any]:
+        if self.end is not None:
+            need = sc.cost * seconds_per_cost(self.samples, quantile=0.9)
+            left = self.end - time.time()
+            if need > left:
+                return {
+                    "index": sc.index,
+                    "status": "deferred",
+                    "rank": self.rank,
+                    "wall": 0.0,
+                    "reason": f"not started: needs about {need:.0f} s, the job has {left:.0f} s",
+                    "skipped": False,
+                    "fall_ratio": math.nan,
+                }
+        rec = run_one(self.study, sc, self.petsc_args, self.rank, self.ledger)
+        self.samples.append((sc.cost, rec["wall"]))
+        return rec
+
+
+def _skipped_row(summary: dict[str, Any] | None) -> dict[str, Any]:
+    if summary is None:
         return {
             "status": "missing",
             "reason": "no case file",
@@ -106,12 +162,12 @@ def _skipped_row(study: Study, sc: StudyCase) -> dict[str, Any]:
             "fall_ratio": math.nan,
         }
     return {
-        "status": s["status"],
-        "reason": s["reason"],
+        "status": summary["status"],
+        "reason": summary["reason"],
         "rank": "-",
-        "wall": float(s["solver"].get("wall_time", math.nan)),
+        "wall": float(summary["solver"].get("wall_time", math.nan)),
         "skipped": True,
-        "fall_ratio": s["metrics"].get("fall_ratio", math.nan),
+        "fall_ratio": summary["metrics"].get("fall_ratio", math.nan),
     }
 
 
@@ -177,14 +233,15 @@ def _run(
     size = comm.Get_size()
     try:
         _warm_up(comm)
-        todo = _plan(study, part, restart, slice_spec, comm)
+        todo, results = _plan(study, part, restart, slice_spec, comm)
         t0 = time.perf_counter()
         records = _execute(study, todo, petsc_args, comm, progress)
+        quiet_barrier(comm)  # every rank's ledger is flushed before rank 0 reads it
         result = None
         if comm.Get_rank() == 0:
             wall = time.perf_counter() - t0
             result = _finish(
-                study, part, todo, records, petsc_args, slice_spec, history, wall, size
+                study, part, todo, records, results, petsc_args, slice_spec, history, wall, size
             )
         if size > 1:
             quiet_barrier(comm)
@@ -210,13 +267,19 @@ def _warm_up(comm: MPI.Comm) -> None:
 
 def _plan(
     study: Study, part: list[StudyCase], restart: bool, slice_spec: str | None, comm: MPI.Comm
-) -> list[StudyCase]:
-    """The cases left to run, most expensive first, decided on rank 0 from the case files."""
-    todo_idx = None
+) -> tuple[list[StudyCase], Results | None]:
+    """The cases left to run, most expensive first, decided on rank 0 from the output folder.
+
+    Rank 0 also gets the folder's :class:`~chaints.store.Results` as they were.
+    """
+    todo_idx = results = None
     if comm.Get_rank() == 0:
         study.output.mkdir(parents=True, exist_ok=True)
+        adopt_flat_layout(study.output)
+        write_study_file(study)
         clean_stale(study, part)
-        todo_idx = [sc.index for sc in by_cost(part) if restart or not is_done(study, sc)]
+        results = Results(study)
+        todo_idx = [sc.index for sc in by_cost(part) if restart or not results.done(sc)]
         where = "" if slice_spec is None else f" (slice {slice_spec})"
         size = comm.Get_size()
         print(
@@ -226,7 +289,7 @@ def _plan(
             file=sys.stderr,
             flush=True,
         )
-    return [study.cases[i] for i in comm.bcast(todo_idx, root=0)]
+    return [study.cases[i] for i in comm.bcast(todo_idx, root=0)], results
 
 
 def _execute(
@@ -234,6 +297,7 @@ def _execute(
 ) -> dict[int, dict]:
     """Run ``todo`` through the queue; rank 0 returns every case's record by index."""
     rank = comm.Get_rank()
+    end = comm.bcast(end_time() if rank == 0 else None, root=0)
     records: dict[int, dict] = {}
     prog = Progress(study, todo, mode=progress) if rank == 0 else None
 
@@ -242,12 +306,9 @@ def _execute(
         prog.update(rec)
 
     by_index = {sc.index: sc for sc in todo}
-    run_queue(
-        [sc.index for sc in todo],
-        lambda i: run_one(study, by_index[i], petsc_args, rank),
-        comm,
-        on_result,
-    )
+    runner = CaseRunner(study, petsc_args, rank, end)
+    run_queue([sc.index for sc in todo], lambda i: runner(by_index[i]), comm, on_result)
+    runner.ledger.flush()
     if prog is not None:
         prog.close()
     return records
@@ -258,6 +319,7 @@ def _finish(
     part: list[StudyCase],
     todo: list[StudyCase],
     records: dict[int, dict],
+    results: Results,
     petsc_args: list[str],
     slice_spec: str | None,
     history: str | None,
@@ -269,20 +331,26 @@ def _finish(
         {
             "case": sc.label(),
             "file": sc.filename,
-            **(records.get(sc.index) or _skipped_row(study, sc)),
+            **(records.get(sc.index) or _skipped_row(results.summary(sc))),
         }
         for sc in part
     ]
-    failed = sum(r["status"] != "ok" for r in rows)
+    failed = sum(r["status"] == "failed" for r in rows)
+    deferred = sum(r["status"] == "deferred" for r in rows)
     print(format_table(rows))
+    ran = len(todo) - deferred
     print(
-        f"{len(rows)} cases: {len(todo)} run, {len(rows) - len(todo)} skipped, {failed} failed; "
-        f"wall {wall:.1f} s on {size} rank{'s' if size > 1 else ''}"
+        f"{len(rows)} cases: {ran} run, {len(rows) - len(todo)} skipped, {failed} failed"
+        + (f", {deferred} deferred to a rerun (the job's time is up)" if deferred else "")
+        + f"; wall {wall:.1f} s on {size} rank{'s' if size > 1 else ''}"
     )
     dataset = None
     if slice_spec is None:
+        t0 = time.perf_counter()
         dataset = build(study, history=history or history_line(size=size), petsc_options=petsc_args)
-        print(f"dataset: {dataset}")
+        print(f"dataset: {dataset} ({len(rows)} cases in {time.perf_counter() - t0:.1f} s)")
     else:
         print(f"slice {slice_spec} done; when every slice is: chaints merge {study.output}")
-    return SweepResult(cases=len(rows), ran=len(todo), failed=failed, dataset=dataset, rows=rows)
+    return SweepResult(
+        cases=len(rows), ran=ran, failed=failed, deferred=deferred, dataset=dataset, rows=rows
+    )

@@ -32,7 +32,7 @@ from chaints import casefile
 from chaints.case import Case
 from chaints.dataset import build
 from chaints.quantities import METRICS
-from chaints.store import case_attrs
+from chaints.store import case_attrs, case_path
 from chaints.study import Study, make_study
 
 #: small, fast cases: 10 elements, 200 frames per second, 0.55 s (T is about 0.5 s)
@@ -251,7 +251,7 @@ def sweep(
             continue
         bad = sc.index in failed
         write_case(
-            study.output / sc.filename,
+            case_path(study, sc),
             sc.case,
             status="failed" if bad else "ok",
             reason="max_steps 5 reached" if bad else "",

@@ -11,8 +11,9 @@ import xarray as xr
 from chaints import casefile
 from chaints.dataset import SERIES, build, dataset_path, merge
 from chaints.errors import InputError
+from chaints.ledger import LedgerWriter
 from chaints.quantities import METRICS, PARAMETERS, SOLVER_STATS
-from chaints.store import case_attrs
+from chaints.store import case_attrs, case_path
 from chaints.study import make_study
 
 from synthetic import SOLVER
@@ -33,7 +34,7 @@ def fake_case(study, sc, n_frames, fps=500.0, status="ok", reason="", versions=V
     metrics = {k: float(sc.index) + i / 100 for i, k in enumerate(METRICS)}
     solver = {**SOLVER, "steps": 100 + sc.index}
     casefile.write(
-        study.output / sc.filename,
+        case_path(study, sc),
         params=sc.case.resolved(),
         arrays={"time": t, "tip/position": pos, "support/force": force},
         metrics=metrics,
@@ -99,7 +100,8 @@ def test_product_layout(product):
     assert np.isnan(ds.tip_y.sel(**last).values).all()
     assert ds.status.sel(n=0.0, opening=0.128).item() == "failed"
     assert ds.reason.sel(n=0.0, opening=0.128).item() == "max_steps 5 reached"
-    assert ds.case_file.sel(n=1.0, opening=0.128).item() == s.cases[-1].filename
+    last_file = f"cases/{s.cases[-1].hash[:2]}/{s.cases[-1].filename}"
+    assert ds.case_file.sel(n=1.0, opening=0.128).item() == last_file
     # global attributes: CF, provenance, non-swept parameters
     a = ds.attrs
     assert a["Conventions"] == "CF-1.10" and a["history"].endswith("chaints sweep prod.yaml")
@@ -140,7 +142,7 @@ def test_stale_and_foreign_files_are_not_taken(product):
     # a file under sc1's name holding another case, and a truncated file
     other = make_study({"sweep": {"n": [0.5]}}, base_dir=s.output.parent, name="prod")
     casefile.write(
-        s.output / sc1.filename,
+        case_path(s, sc1),
         params=other.cases[0].case.resolved(),
         arrays={},
         metrics={k: 1.0 for k in METRICS},
@@ -149,7 +151,8 @@ def test_stale_and_foreign_files_are_not_taken(product):
         reason="",
         extra_attrs=case_attrs(other, other.cases[0], []),
     )
-    (s.output / s.cases[2].filename).write_bytes(b"\x89HDF\r\n\x1a\ntruncated")
+    case_path(s, s.cases[2]).parent.mkdir(parents=True, exist_ok=True)
+    case_path(s, s.cases[2]).write_bytes(b"\x89HDF\r\n\x1a\ntruncated")
     ds = xr.open_dataset(build(s, history="h"))
     st = ds.status.values.ravel()
     assert st[0] == "ok" and st[1] == "missing" and st[2] == "missing"
@@ -169,8 +172,87 @@ def test_merge_uses_the_study_stored_in_the_case_files(product):
     assert ds.attrs["study"] == s.text and ds.attrs["history"] == "merge"
 
 
+def test_merge_adopts_the_flat_layout_of_0_1_0(product):
+    s = product
+    for sc in s.cases:
+        fake_case(s, sc, 3)
+        case_path(s, sc).replace(s.output / sc.filename)  # where 0.1.0 put them
+    path, _ = merge(s.output, history="merge")
+    assert not list(s.output.glob("case-*.h5"))
+    assert all(case_path(s, sc).is_file() for sc in s.cases)
+    assert (xr.open_dataset(path).status.values == "ok").all()
+
+
 def test_merge_errors(tmp_path):
     with pytest.raises(InputError, match="no such folder"):
         merge(tmp_path / "nope", history="h")
     with pytest.raises(InputError, match="no complete case file"):
         merge(tmp_path, history="h")
+
+
+def ledger_case(study, sc, writer, n_frames=4, shift=0.0, fps=500.0):
+    """A case file plus the ledger record of it, as a sweep's rank writes them."""
+    metrics = fake_case(study, sc, n_frames, fps=fps)
+    t = np.arange(n_frames) / fps
+    metrics = {k: v + shift for k, v in metrics.items()}
+    series = {"time": t, "tip_y": -t - sc.index + shift, "support_tension": 0.5 + 0 * t}
+    writer.add(sc.hash, case_path(study, sc), "ok", "", metrics, {**SOLVER, "steps": 7}, series)
+    return metrics
+
+
+def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
+    s = product
+    w = LedgerWriter(s.output / "records", VERSIONS)
+    want = {sc.index: ledger_case(s, sc, w, shift=0.25) for sc in s.cases}
+    assert len(list((s.output / "records").glob("*.npz"))) == 0  # not flushed yet
+    w.flush()
+    for name in ("read_summary", "read_arrays", "is_complete"):
+        monkeypatch.setattr(casefile, name, lambda *a, **k: pytest.fail("a case file was read"))
+    ds = xr.open_dataset(build(s, history="h"))
+    for sc in s.cases:
+        at = dict(n=sc.coords["n"], opening=sc.coords["opening"])
+        assert ds.fall_ratio.sel(**at).item() == want[sc.index]["fall_ratio"]  # the ledger's
+        assert ds.steps.sel(**at).item() == 7
+        np.testing.assert_array_equal(
+            ds.tip_y.sel(**at).values, -np.arange(4) / 500 - sc.index + 0.25
+        )
+    assert ds.attrs["petsc_version"] == VERSIONS["petsc_version"]
+    assert (ds.status.values == "ok").all()
+
+
+def test_a_replaced_case_file_outvotes_its_ledger_record(product):
+    s = product
+    w = LedgerWriter(s.output / "records", VERSIONS)
+    for sc in s.cases:
+        ledger_case(s, sc, w, shift=0.25)
+    w.flush()
+    again = fake_case(s, s.cases[0], 6)  # recomputed after the record was written
+    ds = xr.open_dataset(build(s, history="h"))
+    first = dict(n=s.cases[0].coords["n"], opening=s.cases[0].coords["opening"])
+    assert ds.fall_ratio.sel(**first).item() == again["fall_ratio"]  # the file's, not + 0.25
+    assert np.isfinite(ds.tip_y.sel(**first).values).sum() == 6
+    second = dict(n=s.cases[1].coords["n"], opening=s.cases[1].coords["opening"])
+    assert ds.fall_ratio.sel(**second).item() == float(s.cases[1].index) + 0.01 + 0.25
+
+
+def test_ledger_flushes_by_count_into_new_files(tmp_path):
+    from chaints import ledger
+
+    f = tmp_path / "case.h5"
+    f.write_bytes(b"x")
+    w = LedgerWriter(tmp_path / "records", VERSIONS)
+    for i in range(ledger.FLUSH_RECORDS + 3):
+        w.add(f"{i:012x}", f, "failed", f"reason {i}", {}, {}, {})
+    files = sorted((tmp_path / "records").glob("*.npz"))
+    assert len(files) == 1  # the first FLUSH_RECORDS, at once
+    w.flush()
+    files = sorted((tmp_path / "records").glob("*.npz"))
+    assert len(files) == 2 and not list((tmp_path / "records").glob(".*"))
+    led = ledger.Ledger(tmp_path / "records")
+    assert len(led.entries) == ledger.FLUSH_RECORDS + 3
+    e = led.entry(f"{5:012x}", f)
+    summary = led.summary(e)
+    assert summary["status"] == "failed" and summary["reason"] == "reason 5"
+    assert np.isnan(summary["metrics"]["t_fall"]) and summary["versions"] == VERSIONS
+    f.write_bytes(b"xy")  # another file now: the record no longer vouches for it
+    assert led.entry(f"{5:012x}", f) is None

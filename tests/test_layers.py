@@ -25,9 +25,9 @@ LAYERS = {
     ],
     "schema": ["case", "study"],
     "numerics": ["model", "state", "metrics", "recorder", "events"],
-    "files": ["casefile", "store", "dataset", "progress"],
+    "files": ["casefile", "ledger", "store", "dataset", "progress", "status"],
     "petsc": ["reasons", "equilibrium", "problem", "run"],
-    "parallel": ["queue", "sweep"],
+    "parallel": ["batchjob", "queue", "sweep"],
     "command": ["cli"],
 }
 LEVEL = {mod: i for i, mods in enumerate(LAYERS.values()) for mod in mods}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -27,6 +28,17 @@ from _sweeputil import (
 )
 
 pytestmark = [pytest.mark.mpi, pytest.mark.petsc]
+
+
+def case_files(out):
+    """Case files under ``out``, relative to it (the dataset's ``case_file`` form)."""
+    return sorted(p.relative_to(out).as_posix() for p in out.glob("cases/*/case-*.h5"))
+
+
+def mtimes(out):
+    return {p: (out / p).stat().st_mtime_ns for p in case_files(out)}
+
+
 SERIES = ("tip_y", "support_tension")
 
 
@@ -88,10 +100,14 @@ def test_mpi_sweep_dataset(tiny):
     assert a["mpi_library"].startswith("MPICH")
     # both ranks computed (the dynamic queue hands cases to rank 0 as well)
     assert "rank 0" in r.stdout and "rank 1" in r.stdout
-    # per-case files named by hash, nothing temporary left
-    files = sorted(p.name for p in tiny["out"].glob("case-*.h5"))
-    assert files == sorted(ds.case_file.values.ravel()) and len(files) == 4
-    assert not list(tiny["out"].glob(".*"))
+    # per-case files named by hash in subfolders named by its first two digits, nothing
+    # temporary left; the ledger and the study record beside them
+    files = case_files(tiny["out"])
+    assert sorted(files) == sorted(ds.case_file.values.ravel()) and len(files) == 4
+    for f in files:
+        assert re.fullmatch(r"cases/([0-9a-f]{2})/case-\1[0-9a-f]{10}\.h5", f), f
+    assert not list(tiny["out"].rglob(".*"))
+    assert (tiny["out"] / "study.json").is_file() and list(tiny["out"].glob("records/*.npz"))
 
 
 def test_one_rank_equals_two_ranks_bitwise(tiny, tmp_path):
@@ -116,11 +132,11 @@ def test_equals_single_chaints_run(tiny, tmp_path):
 
 
 def test_rerun_skips_everything(tiny):
-    before = {p.name: p.stat().st_mtime_ns for p in tiny["out"].glob("case-*.h5")}
+    before = mtimes(tiny["out"])
     r = chaints("sweep", tiny["study"], ranks=2)
     assert r.returncode == 0
     assert "4 already done, 0 to run" in r.stderr
-    assert {p.name: p.stat().st_mtime_ns for p in tiny["out"].glob("case-*.h5")} == before
+    assert mtimes(tiny["out"]) == before
     ds = xr.open_dataset(tiny["out"] / "tiny.nc")
     assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES])
 
@@ -135,24 +151,27 @@ def test_killed_sweep_resumes(tiny, tmp_path):
         start_new_session=True,
     )
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("case-*.h5"))) < 2 and proc.poll() is None:
+    while time.time() < deadline and len(case_files(out)) < 2 and proc.poll() is None:
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    done = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in out.glob("case-*.h5")}
+    done = {p: ((out / p).stat().st_ino, (out / p).stat().st_mtime_ns) for p in case_files(out)}
     assert 1 <= len(done) < 4, "the sweep was not killed part way"
     # a half-written temporary file, as a kill during a write leaves, and a corrupt case file
     missing = sorted(set(tiny["ds"].case_file.values.ravel()) - set(done))
-    stale = out / f".{missing[0]}.abc123.tmp"
+    first = out / missing[0]
+    first.parent.mkdir(parents=True, exist_ok=True)
+    stale = first.with_name(f".{first.name}.abc123.tmp")
     stale.write_bytes(b"partial")
     os.utime(stale, (time.time() - 3600, time.time() - 3600))
+    (out / missing[-1]).parent.mkdir(parents=True, exist_ok=True)
     (out / missing[-1]).write_bytes(b"\x89HDF\r\n\x1a\n not a complete case file")
     r = chaints("sweep", tiny["study"], "-o", out)
     assert r.returncode == 0, r.stderr
     assert f"{len(done)} already done, {4 - len(done)} to run" in r.stderr
     assert {p: (out / p).stat().st_ino for p in done} == {p: v[0] for p, v in done.items()}
     assert {p: (out / p).stat().st_mtime_ns for p in done} == {p: v[1] for p, v in done.items()}
-    assert not list(out.glob(".*.tmp"))
+    assert not list(out.rglob(".*.tmp"))
     ds = xr.open_dataset(out / "tiny.nc")
     assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES])
     assert (ds.status.values == "ok").all()
@@ -216,7 +235,7 @@ def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
         assert p.returncode == 0, se
         assert "chaints merge" in so
     assert not (out / "tiny.nc").exists()  # slices leave the dataset to merge
-    assert len(list(out.glob("case-*.h5"))) == 4
+    assert len(case_files(out)) == 4
     r = chaints("merge", out)
     assert r.returncode == 0, r.stderr
     ds = xr.open_dataset(out / "tiny.nc")
@@ -232,10 +251,10 @@ from mpi4py import MPI
 import chaints.sweep as sw
 from chaints.cli import main
 real = sw.run_one
-def run_one(study, sc, petsc_args, rank):
+def run_one(study, sc, petsc_args, rank, ledger):
     if rank == {bad_rank}:
         raise RuntimeError("injected driver bug")
-    return real(study, sc, petsc_args, rank)
+    return real(study, sc, petsc_args, rank, ledger)
 sw.run_one = run_one
 sys.exit(main(["sweep", sys.argv[1], "-o", sys.argv[2], "--no-progress"]))
 """
@@ -310,3 +329,27 @@ def test_run_study_from_python_on_any_communicator(tiny, tmp_path):
         ds = xr.open_dataset(nc)
         assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES, "steps"])
         assert ds.attrs["history"] == "api test"
+
+
+def test_cases_that_would_outlast_the_job_are_deferred(tmp_path):
+    """With the job ending in 20 s, a case predicted at about 35 s is not started: no file,
+    'deferred' in the table, exit status 3, and `chaints status` counts it as remaining."""
+    study = write_study(tmp_path, "late", {"base": TINY_BASE, "sweep": {"n_elements": [20, 1000]}})
+    e = {**env(), "CHAINTS_END_TIME": str(time.time() + 20), "CHAINTS_END_MARGIN": "0"}
+    r = subprocess.run(
+        [CHAINTS, "sweep", str(study), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=e,
+    )
+    assert r.returncode == 3, r.stdout + r.stderr
+    (late,) = [ln for ln in r.stdout.splitlines() if ln.startswith("n_elements=1000")]
+    assert "deferred" in late and "not started: needs about" in late
+    assert "1 run, 0 skipped, 0 failed, 1 deferred to a rerun" in r.stdout
+    out = tmp_path / "late"
+    assert len(case_files(out)) == 1
+    ds = xr.open_dataset(out / "late.nc")
+    assert list(ds.status.values) == ["ok", "missing"]
+    st = chaints("status", out, "--json")
+    assert st.returncode == 0 and json.loads(st.stdout)["remaining"] == 1
