@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +99,9 @@ def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
     return out
 
 
-def _series(study: Study, results: Results, found: dict) -> Any:
+def _series(
+    study: Study, results: Results, found: dict
+) -> Iterator[tuple[StudyCase, dict[str, np.ndarray]]]:
     """(study case, its series) of every done case: the ledger's by file, then case files."""
     by_entry: dict[Entry, StudyCase] = {}
     for sc in study.cases:

@@ -160,8 +160,8 @@ def folder(tmp_path) -> Path:
     return tmp_path
 
 
-def sbatch_wait(folder: Path, script: str, *args: str) -> tuple[str, subprocess.CompletedProcess]:
-    """``sbatch --wait ARGS slurm/SCRIPT STUDY`` from ``folder``: (job id, sbatch's result)."""
+def submit(folder: Path, script: str, *args: str) -> tuple[str, subprocess.Popen]:
+    """Start ``sbatch --wait ARGS slurm/SCRIPT STUDY`` from ``folder``: (job id, the sbatch)."""
     proc = subprocess.Popen(
         ["sbatch", "--wait", "--parsable", *args, str(SLURM / script), f"{NAME}.yaml"],
         cwd=folder,
@@ -172,6 +172,12 @@ def sbatch_wait(folder: Path, script: str, *args: str) -> tuple[str, subprocess.
     )
     jobid = proc.stdout.readline().strip().split(";")[0]
     assert jobid.isdigit(), proc.communicate()
+    return jobid, proc
+
+
+def sbatch_wait(folder: Path, script: str, *args: str) -> tuple[str, subprocess.CompletedProcess]:
+    """``sbatch --wait ARGS slurm/SCRIPT STUDY`` from ``folder``: (job id, sbatch's result)."""
+    jobid, proc = submit(folder, script, *args)
     try:
         out, err = proc.communicate(timeout=JOB_TIMEOUT)
     except subprocess.TimeoutExpired:
@@ -243,22 +249,7 @@ def test_requeue_mid_run_resumes(request, folder, how):
     require_slurm()
     reference = request.getfixturevalue("reference")
     t0 = time.time()
-    proc = subprocess.Popen(
-        [
-            "sbatch",
-            "--wait",
-            "--parsable",
-            "--ntasks=2",
-            str(SLURM / "sweep_requeue.sbatch"),
-            f"{NAME}.yaml",
-        ],
-        cwd=folder,
-        env=slurm_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    jobid = proc.stdout.readline().strip().split(";")[0]
+    jobid, proc = submit(folder, "sweep_requeue.sbatch", "--ntasks=2")
     try:
         done = wait_for_cases(folder / NAME, jobid, at_least=2)
         if how == "usr1":
