@@ -91,13 +91,13 @@ def write(
     return path
 
 
-def is_complete(path: str | Path) -> bool:
-    """True when ``path`` is a readable case file that was closed after writing."""
+def complete_summary(path: str | Path) -> dict[str, Any] | None:
+    """:func:`read_summary` of a case file closed after writing; None if absent or unreadable."""
     try:
-        with h5py.File(path, "r") as h5:
-            return int(h5.attrs.get("complete", 0)) == 1 and "metrics" in h5
+        s = read_summary(path)
     except (OSError, KeyError, ValueError):
-        return False
+        return None
+    return s if int(s["attrs"].get("complete", 0)) == 1 else None
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:

@@ -169,9 +169,14 @@ def _add_plot(sub) -> None:
     g.add_argument("--max-frames", type=int, help="at most this many frames (default 120)")
 
 
-def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
+def _no_solver_options(command: str, petsc_args: list[str]) -> None:
+    """Commands that run no solver take no PETSc options: name the first one given."""
     if petsc_args:
-        raise InputError(f"plot: unknown option {petsc_args[0]}")
+        raise InputError(f"{command}: unknown option {petsc_args[0]} ({command} runs no solver)")
+
+
+def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    _no_solver_options("plot", petsc_args)
     from postprocess import make
 
     options = {
@@ -272,8 +277,7 @@ def _add_merge(sub) -> None:
 
 
 def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    if petsc_args:
-        raise InputError(f"merge: unknown option {petsc_args[0]} (merge runs no solver)")
+    _no_solver_options("merge", petsc_args)
     from .dataset import merge
 
     path, study = merge(args.output_dir, history=history_line(), study_file=args.study)
@@ -295,8 +299,7 @@ def _add_status(sub) -> None:
 
 
 def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    if petsc_args:
-        raise InputError(f"status: unknown option {petsc_args[0]}")
+    _no_solver_options("status", petsc_args)
     from dataclasses import asdict
 
     from .status import format_status, study_status

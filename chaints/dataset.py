@@ -33,6 +33,7 @@ import xarray as xr
 
 from . import __version__, casefile
 from .atomicfile import atomic_path
+from .ledger import SERIES as LEDGER_SERIES
 from .ledger import Entry
 from .quantities import METRICS, PARAMETERS, SOLVER_STATS
 from .store import Results, adopt_flat_layout, case_path, read_study
@@ -88,9 +89,10 @@ def _position(study: Study, sc: StudyCase) -> tuple[int, ...]:
     return sc.sweep_index if study.combine == "product" else (sc.index,)
 
 
-def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
-    """{time, tip_y, support_tension} of one case file."""
-    a = casefile.read_arrays(case_path(study, sc), ["time", "tip/position", "support/force"])
+def _file_series(study: Study, sc: StudyCase, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """``fields`` (of time, tip_y, support_tension) of one case file."""
+    names = {"time": "time", "tip_y": "tip/position", "support_tension": "support/force"}
+    a = casefile.read_arrays(case_path(study, sc), [names[f] for f in fields])
     out = {"time": a.get("time", np.zeros(0))}
     if "tip/position" in a:
         out["tip_y"] = a["tip/position"][:, 1]
@@ -100,17 +102,17 @@ def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
 
 
 def _series(
-    study: Study, results: Results, found: dict
+    study: Study, results: Results, found: dict, fields: tuple[str, ...] = LEDGER_SERIES
 ) -> Iterator[tuple[StudyCase, dict[str, np.ndarray]]]:
-    """(study case, its series) of every done case: the ledger's by file, then case files."""
+    """(study case, its ``fields``) of every done case: from case files, then the ledger."""
     by_entry: dict[Entry, StudyCase] = {}
     for sc in study.cases:
         entry, summary = found[sc.index]
         if entry is not None:
             by_entry[entry] = sc
         elif summary is not None:
-            yield sc, _file_series(study, sc)
-    for entry, data in results.ledger.series(list(by_entry)):
+            yield sc, _file_series(study, sc, fields)
+    for entry, data in results.ledger.series(list(by_entry), fields):
         yield by_entry[entry], data
 
 
@@ -118,7 +120,7 @@ def _frame_times(study: Study, results: Results, found: dict) -> np.ndarray:
     """The union of every done case's frame times (rounded to match across cases)."""
     times = np.zeros(0)
     pending: list[np.ndarray] = []
-    for _, data in _series(study, results, found):
+    for _, data in _series(study, results, found, ("time",)):  # the grid only: time is enough
         if data["time"].size:
             pending.append(np.round(data["time"], TIME_DECIMALS))
         if len(pending) >= 256:

@@ -32,7 +32,7 @@ from .quantities import METRICS, SOLVER_STATS
 FLUSH_RECORDS = 256
 FLUSH_SECONDS = 60.0
 FOLDER = "records"
-_SERIES = ("time", "tip_y", "support_tension")
+SERIES = ("time", "tip_y", "support_tension")  # the per-frame arrays of a record
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class LedgerWriter:
                 "size": ident[0],
                 "mtime_ns": ident[1],
                 "written": time.time(),
-                **{k: np.asarray(series.get(k, ()), dtype=float) for k in _SERIES},
+                **{k: np.asarray(series.get(k, ()), dtype=float) for k in SERIES},
             }
         )
         if len(self._rows) >= FLUSH_RECORDS or time.monotonic() - self._last_flush > FLUSH_SECONDS:
@@ -117,7 +117,7 @@ class LedgerWriter:
             "written": np.array([r["written"] for r in rows]),
             "offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
             "versions": np.array(self.versions),
-            **{k: np.concatenate([r[k] for r in rows]) for k in _SERIES},
+            **{k: np.concatenate([r[k] for r in rows]) for k in SERIES},
         }
         path = self.folder / f"{self._prefix}-{self._seq:05d}.npz"
         self._seq += 1
@@ -186,15 +186,20 @@ class Ledger:
             "versions": json.loads(str(s["versions"])),
         }
 
-    def series(self, entries: list[Entry]) -> Iterator[tuple[Entry, dict[str, np.ndarray]]]:
-        """(entry, {time, tip_y, support_tension}) for ``entries``, one ledger file in memory."""
+    def series(
+        self, entries: list[Entry], fields: tuple[str, ...] = SERIES
+    ) -> Iterator[tuple[Entry, dict[str, np.ndarray]]]:
+        """(entry, {field: array}) for ``entries``, one ledger file in memory.
+
+        ``fields`` are among :data:`SERIES`; only those are read.
+        """
         by_chunk: dict[Path, list[Entry]] = {}
         for e in entries:
             by_chunk.setdefault(e.chunk, []).append(e)
         for chunk, group in by_chunk.items():
             with np.load(chunk) as z:
                 off = z["offsets"]
-                data = {k: z[k] for k in _SERIES}
+                data = {k: z[k] for k in fields}
             for e in group:
                 a, b = off[e.row], off[e.row + 1]
                 yield e, {k: v[a:b] for k, v in data.items()}

@@ -98,15 +98,11 @@ def read_study(output: str | Path, study_file: str | Path | None = None) -> Stud
             raise InputError(f"{stored}: not a chaints study record ({err})") from None
     newest = None
     for p in [*case_files(output), *output.glob("case-*.h5")]:  # (the second: 0.1.0 folders)
-        try:
-            if casefile.is_complete(p):
-                attrs = casefile.read_summary(p)["attrs"]
-                if "study_definition" in attrs and (
-                    newest is None or p.stat().st_mtime > newest[0]
-                ):
-                    newest = (p.stat().st_mtime, attrs)
-        except (OSError, KeyError, ValueError):
-            continue
+        s = casefile.complete_summary(p)
+        if s is not None and "study_definition" in s["attrs"]:
+            mtime = p.stat().st_mtime
+            if newest is None or mtime > newest[0]:
+                newest = (mtime, s["attrs"])
     if newest is None:
         raise InputError(f"{output}: no {STUDY_FILE} and no complete case file of a chaints sweep")
     attrs = newest[1]
@@ -145,14 +141,8 @@ class Results:
         return self.lookup(sc)[1]
 
     def _file_summary(self, sc: StudyCase) -> dict[str, Any] | None:
-        path = case_path(self.study, sc)
-        if not casefile.is_complete(path):
-            return None
-        try:
-            s = casefile.read_summary(path)
-        except (OSError, KeyError, ValueError):
-            return None
-        if s["attrs"].get("case_json") != case_json(sc.case):
+        s = casefile.complete_summary(case_path(self.study, sc))
+        if s is None or s["attrs"].get("case_json") != case_json(sc.case):
             return None
         return {**s, "versions": s["attrs"]}
 

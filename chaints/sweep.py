@@ -1,8 +1,9 @@
 """Run a study: every case into its file over MPI ranks, resume, then the dataset.
 
 ``mpiexec -n N chaints sweep study.yaml``, or :func:`run_study` from Python
-on any communicator. What is done is decided by the case files alone
-(:mod:`chaints.store`): a rerun skips every case whose file is complete,
+on any communicator. What is done is decided by the output folder
+(:class:`chaints.store.Results`: the ranks' ledger, else the case files): a
+rerun skips every case whose file is complete,
 failed ones included (``restart=True`` recomputes all); files are written
 under a temporary name and renamed, so a job killed at any moment loses at
 most the cases in flight. Cases run most expensive first
@@ -104,14 +105,35 @@ def run_one(
         except Exception:
             pass
     ledger.add(sc.hash, path, status, reason, values, solver, series)
+    return _record(
+        status,
+        reason,
+        index=sc.index,
+        rank=rank,
+        wall=time.perf_counter() - t0,
+        fall_ratio=float(values.get("fall_ratio", math.nan)),
+    )
+
+
+def _record(
+    status: str,
+    reason: str,
+    *,
+    index: int | None = None,
+    rank: int | str = "-",
+    wall: float = math.nan,
+    skipped: bool = False,
+    fall_ratio: float = math.nan,
+) -> dict[str, Any]:
+    """One case's line of the sweep: what a rank reports, and the end-of-sweep table's row."""
     return {
-        "index": sc.index,
+        "index": index,
         "status": status,
         "reason": reason,
         "rank": rank,
-        "wall": time.perf_counter() - t0,
-        "skipped": False,
-        "fall_ratio": float(values.get("fall_ratio", math.nan)),
+        "wall": wall,
+        "skipped": skipped,
+        "fall_ratio": fall_ratio,
     }
 
 
@@ -137,15 +159,8 @@ class CaseRunner:
             need = sc.cost * seconds_per_cost(self.samples, quantile=0.9)
             left = self.end - time.time()
             if need > left:
-                return {
-                    "index": sc.index,
-                    "status": "deferred",
-                    "rank": self.rank,
-                    "wall": 0.0,
-                    "reason": f"not started: needs about {need:.0f} s, the job has {left:.0f} s",
-                    "skipped": False,
-                    "fall_ratio": math.nan,
-                }
+                why = f"not started: needs about {need:.0f} s, the job has {left:.0f} s"
+                return _record("deferred", why, index=sc.index, rank=self.rank, wall=0.0)
         rec = run_one(self.study, sc, self.petsc_args, self.rank, self.ledger)
         self.samples.append((sc.cost, rec["wall"]))
         return rec
@@ -153,22 +168,14 @@ class CaseRunner:
 
 def _skipped_row(summary: dict[str, Any] | None) -> dict[str, Any]:
     if summary is None:
-        return {
-            "status": "missing",
-            "reason": "no case file",
-            "rank": "-",
-            "wall": math.nan,
-            "skipped": True,
-            "fall_ratio": math.nan,
-        }
-    return {
-        "status": summary["status"],
-        "reason": summary["reason"],
-        "rank": "-",
-        "wall": float(summary["solver"].get("wall_time", math.nan)),
-        "skipped": True,
-        "fall_ratio": summary["metrics"].get("fall_ratio", math.nan),
-    }
+        return _record("missing", "no case file", skipped=True)
+    return _record(
+        summary["status"],
+        summary["reason"],
+        wall=float(summary["solver"].get("wall_time", math.nan)),
+        skipped=True,
+        fall_ratio=summary["metrics"].get("fall_ratio", math.nan),
+    )
 
 
 def _load(

@@ -206,7 +206,7 @@ def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
     want = {sc.index: ledger_case(s, sc, w, shift=0.25) for sc in s.cases}
     assert len(list((s.output / "records").glob("*.npz"))) == 0  # not flushed yet
     w.flush()
-    for name in ("read_summary", "read_arrays", "is_complete"):
+    for name in ("read_summary", "read_arrays", "complete_summary"):
         monkeypatch.setattr(casefile, name, lambda *a, **k: pytest.fail("a case file was read"))
     ds = xr.open_dataset(build(s, history="h"))
     for sc in s.cases:
