@@ -264,12 +264,18 @@ def _run(
 
 
 def _warm_up(comm: MPI.Comm) -> None:
-    """numba's cache: the kernels compiled once on rank 0, then loaded by the others."""
+    """numba's cache: the kernels compiled once on rank 0, then loaded by the others.
+
+    The queue starts once every rank is ready: otherwise rank 0 takes the
+    first cases while the others still load the cache, and a short study may
+    run on rank 0 alone.
+    """
     if comm.Get_rank() == 0:
         warm_up()
-    comm.Barrier()
+    quiet_barrier(comm)
     if comm.Get_rank() != 0:
         warm_up()
+    quiet_barrier(comm)
 
 
 def _plan(
