@@ -35,6 +35,8 @@ DATASETS = {
     "energy/axial": ("J", "axial elastic energy"),
     "energy/bending": ("J", "bending elastic energy"),
     "energy/dissipated": ("J", "work dissipated by dashpots and drag since release"),
+    "elements/tension": ("N", "axial force of each element (frame, element), tension positive"),
+    "wave/front": ("m", "arc length from the tip to the transverse wave front, from t_whip_start"),
 }
 
 
@@ -60,11 +62,13 @@ def write(
     reason: str,
     extra_attrs: Mapping[str, Any] | None = None,
     effective: Mapping[str, Any] | None = None,
+    notes: list[str] | None = None,
 ) -> Path:
     """Write one case file; ``arrays`` maps dataset names of the layout to arrays.
 
     ``params`` (the case as given) go to ``/``'s attributes, ``effective`` (the
-    per-element values the kernels used, ``Case.model_params()``) to ``/model``'s.
+    per-element values the kernels used, ``Case.model_params()``) to ``/model``'s;
+    ``notes`` (what the run did not reach) to ``/metrics``' attribute ``notes``.
     """
     path = Path(path)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
@@ -87,6 +91,7 @@ def write(
         for name, value in metrics.items():
             mg.attrs[name] = float(value)
         mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
+        mg.attrs["notes"] = "\n".join(notes or [])
         h5.attrs["complete"] = 1
     return path
 
@@ -104,7 +109,10 @@ def read_summary(path: str | Path) -> dict[str, Any]:
     """Parameters, status, reason, metrics and solver statistics; no trajectories."""
     with h5py.File(path, "r") as h5:
         attrs = {k: _plain(v) for k, v in h5.attrs.items()}
-        metrics = {k: float(v) for k, v in h5["metrics"].attrs.items() if k != "units"}
+        metrics = {
+            k: float(v) for k, v in h5["metrics"].attrs.items() if k not in ("units", "notes")
+        }
+        notes = _plain(h5["metrics"].attrs.get("notes", ""))
         solver = {k: _plain(v) for k, v in h5["solver"].attrs.items()}
     return {
         "params": {k: attrs[k] for k in PARAMETERS if k in attrs},
@@ -112,6 +120,7 @@ def read_summary(path: str | Path) -> dict[str, Any]:
         "reason": attrs.get("reason", ""),
         "metrics": metrics,
         "solver": solver,
+        "notes": [line for line in notes.split("\n") if line],
         "attrs": attrs,
     }
 

@@ -51,7 +51,13 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     if args.json:
         print(
             json.dumps(
-                {"status": res.status, "reason": res.reason, **res.metrics, "solver": res.solver},
+                {
+                    "status": res.status,
+                    "reason": res.reason,
+                    **res.metrics,
+                    "notes": res.notes,
+                    "solver": res.solver,
+                },
                 default=_json_default,
                 allow_nan=True,
             )
@@ -76,6 +82,8 @@ def _print_summary(case_path: Path, res) -> None:
     for name, value in res.metrics.items():
         shown = "nan" if math.isnan(value) else f"{value:.6g}"
         print(f"  {name:<20} {shown:>12} {METRICS[name][0]}")
+    for note in res.notes:
+        print(f"  note: {note}")
     s = res.solver
     if "steps" in s:
         print(
@@ -108,8 +116,8 @@ def _add_plot(sub) -> None:
     p = sub.add_parser(
         "plot",
         help="figures from case files or a sweep dataset",
-        description="Make one figure. KIND: sequence, kinematics, freefall, support, energy "
-        "(case files .h5), map, convergence (a sweep dataset .nc), animate "
+        description="Make one figure. KIND: sequence, kinematics, freefall, support, energy, "
+        "phases, wave (case files .h5), map, convergence (a sweep dataset .nc), animate "
         "(one case file; GIF, or MP4 with ffmpeg). freefall also takes a dataset.",
     )
     p.add_argument("kind", help="figure kind")
@@ -123,14 +131,17 @@ def _add_plot(sub) -> None:
         help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate)",
     )
     p.add_argument("--label", action="append", help="legend label per input (repeat, in order)")
-    g = p.add_argument_group("sequence")
+    g = p.add_argument_group("sequence, wave")
     g.add_argument(
         "--times-ms",
         type=_float_list,
         metavar="T1,T2,...",
-        help="frame times in ms (nearest frames; default: evenly spaced)",
+        help="sequence: frame times in ms (nearest frames; default: evenly spaced); "
+        "wave: the map's window T0,T1 in ms (default: from --zoom-ms before the whip to the end)",
     )
-    g.add_argument("--panels", type=int, help="number of evenly spaced panels (default 8)")
+    g.add_argument(
+        "--panels", type=int, help="sequence: number of evenly spaced panels (default 8)"
+    )
     g = p.add_argument_group("kinematics")
     g.add_argument(
         "--sg-window", type=int, help="Savitzky-Golay window in frames, odd (default 11)"
@@ -142,9 +153,12 @@ def _add_plot(sub) -> None:
         default=None,
         help="overlay the solver's own velocity and acceleration (default: for a single case only)",
     )
-    g = p.add_argument_group("support")
+    g = p.add_argument_group("support, phases, wave")
     g.add_argument(
-        "--zoom-ms", type=float, help="half-width of the zoom around the peak, ms (default 10)"
+        "--zoom-ms",
+        type=float,
+        help="support: half-width of the zoom around the peak, ms (default 10); "
+        "phases, wave: margin of the zoom either side of the whip, ms (default 5)",
     )
     g = p.add_argument_group("map, convergence")
     g.add_argument("--metric", help="metric variable (default fall_ratio)")

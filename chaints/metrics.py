@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from . import model
+from . import buckling, model, wave
 from .case import Case
 from .quantities import METRICS
 from .trajectory import Trajectory
@@ -39,6 +39,42 @@ def potential(e: dict[str, np.ndarray]) -> np.ndarray:
     return e["gravity"] + e["axial"] + e["bending"]
 
 
+def wave_front(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """The transverse wave's front from t_whip_start on (:func:`chaints.wave.front`)."""
+    ph = traj.phases
+    return wave.front(traj.time, traj.position, traj.velocity, ph["t_whip_start"], ph["t_whip_end"])
+
+
+def _wave_speeds(case: Case, traj: Trajectory) -> dict[str, float]:
+    """Front speed and sqrt(N / mu) at the front, both over the whip window's frames."""
+    front, element = wave_front(traj)
+    window = traj.phases["t_whip_start"], traj.phases["t_whip_end"]
+    mu = case.mass / case.length
+    return {
+        "wave_speed": wave.fit_speed(traj.time, front, *window),
+        "wave_speed_tension": wave.tension_speed(
+            traj.time, front, element, traj.tension, mu, *window
+        ),
+    }
+
+
+def notes(traj: Trajectory) -> list[str]:
+    """What a run did not reach, for the case file: each phase the metrics leave NaN."""
+    if traj.time.size == 0:
+        return []
+    end = f"by t = {traj.solver.get('t_reached', traj.time[-1]):.6g} s"
+    if math.isnan(traj.t_fall):
+        return [f"the tip did not reach its lowest point {end}: no phase metrics"]
+    out = []
+    if math.isnan(traj.phases["t_whip_start"]):
+        out.append("the tip's velocity was never within 45 degrees of down before t_fall")
+    if math.isnan(traj.phases["t_whip_end"]):
+        out.append(f"the whip did not end (velocity 45 degrees above horizontal) {end}")
+    if math.isnan(traj.phases["t_rebound_apex"]):
+        out.append(f"the rebound apex was not reached {end}: t_rebound_apex, rebound_height NaN")
+    return out
+
+
 def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict[str, float]:
     """All :data:`METRICS` of one run; NaN where the run did not reach the phase."""
     nan = math.nan
@@ -62,7 +98,7 @@ def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict
     ten, t_ten = best("tension")
     fx, t_fx = best("fx")
     fy, t_fy = best("fy")
-    y_up = best("y_after_fall")[0] if fell else nan
+    ph = traj.phases
 
     pot = potential(energy)
     total = pot + energy["kinetic"]
@@ -88,9 +124,15 @@ def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict
         "t_fx_max": t_fx,
         "fy_max": fy,
         "t_fy_max": t_fy,
-        "whip_duration": t_fall - t_vmax if fell else nan,
+        "t_whip_start": ph["t_whip_start"],
+        "t_whip_end": ph["t_whip_end"],
+        "whip_duration": ph["t_whip_end"] - ph["t_whip_start"],
         "lead_over_free_fall": lead,
-        "rebound_height": y_up - y_min if fell else nan,
+        "t_rebound_apex": ph["t_rebound_apex"],
+        "rebound_height": ph["y_tip_apex"] - y_min,
+        # the unfolding: up to the whip, or the fall if the tip never turned 45 degrees
+        **buckling.measure(t, traj.position, np.fmin(ph["t_whip_start"], t_fall)),
+        **_wave_speeds(case, traj),
         "dissipated_fraction": w_fall / released if fell and released > 0 else nan,
         "energy_error": float(closure.max() / released) if released > 0 else nan,
     }

@@ -471,6 +471,28 @@ def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict
     }
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _tensions(X, V, p, out):
+    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
+    for k in range(X.shape[0]):
+        for e in range(X.shape[1] - 1):
+            l, _, _, _, _, ldot = _element(X[k], V[k], e)
+            nc, _ = _axial_elastic(l, p)
+            sd, _ = _power_law(ldot / vref, nexp, eps)
+            out[k, e] = nc + kd * sd
+
+
+def element_tension(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Axial force N = N_c(l) + k_d S_n(ldot / v_ref) of every element (eqs. 10-16), tension
+    positive; frames (..., NE+1, 2) in, (..., NE) out."""
+    X = np.asarray(X, dtype=float)
+    flat_x = np.ascontiguousarray(X.reshape(-1, X.shape[-2], 2))
+    flat_v = np.ascontiguousarray(np.asarray(V, dtype=float).reshape(flat_x.shape))
+    out = np.empty((flat_x.shape[0], flat_x.shape[1] - 1))
+    _tensions(flat_x, flat_v, p, out)
+    return out.reshape(X.shape[:-2] + (X.shape[-2] - 1,))
+
+
 def support_force(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Force F_O the chain exerts on node O (element 0 and node 1's moment), frames (..., 2)."""
     X = np.asarray(X, dtype=float)

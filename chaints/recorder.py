@@ -25,7 +25,7 @@ import numpy as np
 _GAUSS3 = (np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)]), np.array([5.0, 8.0, 5.0]) / 9.0)
 
 #: names of :meth:`Recorder.observe`'s values, in the order ``observe(u)`` returns them
-OBSERVED = ("a_tip", "v_tip", "tension", "fx", "fy", "y_tip")
+OBSERVED = ("a_tip", "v_tip", "tension", "fx", "fy")
 
 
 class Recorder:
@@ -64,11 +64,10 @@ class Recorder:
         if old is None or value > old[0]:
             self.extrema[name] = (float(value), float(t))
 
-    def fall(self, t: float, tip_speed: float, y_tip: float) -> None:
+    def fall(self, t: float, tip_speed: float) -> None:
         """The tip's lowest point was located at ``t`` (the t_fall event)."""
         self.t_fall = float(t)
         self.offer("v_tip", tip_speed, t)
-        self.offer("y_after_fall", y_tip, t)
 
     @property
     def fallen(self) -> bool:
@@ -106,15 +105,13 @@ class Recorder:
         self._extrema(tf, u)
 
     def _extrema(self, t: float, u: np.ndarray) -> None:
-        a, v, tension, fx, fy, y = self._observe(u)
+        a, v, tension, fx, fy = self._observe(u)
         self.offer("a_tip", a, t)
         if not self.fallen:
             self.offer("v_tip", v, t)
         self.offer("tension", tension, t)
         self.offer("fx", fx, t)
         self.offer("fy", fy, t)
-        if self.fallen and t >= self.t_fall:
-            self.offer("y_after_fall", y, t)
 
     def _interpolate(self, ts: Any, t: float) -> np.ndarray:
         ts.interpolate(t, self._scratch)

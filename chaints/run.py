@@ -28,6 +28,7 @@ from .problem import integrate
 class CaseResult:
     """Outcome of one case: ``status`` is "ok" or "failed", ``reason`` says why.
 
+    ``notes`` say which phases the run did not reach (their metrics are NaN).
     ``series`` holds the frame times and the tip height and support tension
     at them (``time``, ``tip_y``, ``support_tension``), the time series a
     sweep's dataset carries; empty when the run produced no frames.
@@ -38,6 +39,7 @@ class CaseResult:
     metrics: dict[str, float]
     solver: dict[str, Any]
     path: Path | None = None
+    notes: list[str] = field(default_factory=list)
     series: dict[str, np.ndarray] = field(default_factory=dict)
 
 
@@ -53,6 +55,7 @@ def run_case(
     wall0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
     solver: dict[str, Any] = {}
+    notes: list[str] = []
     values = metrics.undefined()
     try:
         X0, eq = solve_equilibrium(case)
@@ -72,7 +75,10 @@ def run_case(
             "tip/acceleration": traj.tip_acceleration,
             "support/force": traj.support_force,
             **{f"energy/{k}": v for k, v in energy.items()},
+            "elements/tension": traj.tension,
+            "wave/front": metrics.wave_front(traj)[0],
         }
+        notes = metrics.notes(traj)
     except EquilibriumError as err:
         status, reason = "failed", f"equilibrium: {err}"
     except Exception as err:  # a failed case is recorded, never fatal to a sweep
@@ -93,6 +99,7 @@ def run_case(
             reason=reason,
             extra_attrs=attrs,
             effective=case.model_params(),
+            notes=notes,
         )
     series = {}
     if arrays:
@@ -103,7 +110,13 @@ def run_case(
             "support_tension": np.hypot(force[:, 0], force[:, 1]),
         }
     return CaseResult(
-        status=status, reason=reason, metrics=values, solver=solver, path=path, series=series
+        status=status,
+        reason=reason,
+        metrics=values,
+        solver=solver,
+        path=path,
+        series=series,
+        notes=notes,
     )
 
 

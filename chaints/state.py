@@ -85,7 +85,6 @@ def _observe(u, p, m, X, V, f3):
         np.sqrt(fx * fx + fy * fy),
         abs(fx),
         abs(fy),
-        X[n, 1],
     )
 
 
@@ -135,8 +134,8 @@ class ChainState:
         """Acceleration of the tip P from the model forces (eq. 2)."""
         return model.tip_acceleration(X, V, self.p, self.m, self._f3)
 
-    def observe(self, u: np.ndarray) -> tuple[float, float, float, float, float, float]:
-        """|a_tip|, |v_tip|, |F_O|, |F_Ox|, |F_Oy| and y_tip of the state ``u``."""
+    def observe(self, u: np.ndarray) -> tuple[float, float, float, float, float]:
+        """|a_tip|, |v_tip|, |F_O|, |F_Ox| and |F_Oy| of the state ``u``."""
         return _observe(u, self.p, self.m, self.X, self.V, self._f3)
 
     def power(self, u: np.ndarray) -> float:
@@ -172,3 +171,4 @@ def warm_up() -> None:
     chain.power(u)
     model.energies(chain.X, chain.V, chain.p, chain.m)
     model.support_force(chain.X, chain.V, chain.p)
+    model.element_tension(chain.X, chain.V, chain.p)

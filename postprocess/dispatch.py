@@ -8,6 +8,8 @@ kinematics case files             tip kinematics (Figs. 10-13)
 freefall   case files or dataset  fall against free fall (Fig. 16)
 support    case files             support force |F_O|/(Mg), components
 energy     one case file          energy ledger, stacked, dissipated work
+phases     one case file          tip height and speed, phases, every event
+wave       one case file          wave space-time map, front; the buckle
 map        one sweep dataset      a metric over two swept keys
 convergence one sweep dataset     a metric against n_elements
 animate    one case file          GIF (or MP4 with ffmpeg) + poster PNG
@@ -32,6 +34,8 @@ KINDS: dict[str, tuple[str, str, str]] = {
     "freefall": ("freefall", "any", ".png"),
     "support": ("support", "cases", ".png"),
     "energy": ("energy", "case", ".png"),
+    "phases": ("phases", "case", ".png"),
+    "wave": ("wave", "case", ".png"),
     "map": ("maps", "dataset", ".png"),
     "convergence": ("maps", "dataset", ".png"),
     "animate": ("animate", "case", ".gif"),

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import style
 from .io import CaseData
-from .kinematics import shade_phases
+from .phases import shade_phases
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -84,7 +84,7 @@ def figure(case: CaseData, **_) -> Figure:
         ar.axhline(0.0, color="#777777", linewidth=0.6)
         ar.set(xlabel="time $t$ [ms]", ylabel="closure [mJ]", xlim=(t[0], t[-1]))
         ar.set_title("$E(t) + W_d(t) - E(0)$  (energy closure, integration error)", fontsize=9)
-        shade_phases(ar, case, scale=1e3, labels=False)
+        shade_phases(ar, case, scale=1e3, names=())
     return fig
 
 

@@ -26,6 +26,7 @@ from chaints.quantities import METRICS, PARAMETERS
 _CASE_ARRAYS = (
     "time",
     "nodes/position",
+    "nodes/velocity",
     "tip/position",
     "tip/velocity",
     "tip/acceleration",
@@ -35,12 +36,15 @@ _CASE_ARRAYS = (
     "energy/axial",
     "energy/bending",
     "energy/dissipated",
+    "elements/tension",
+    "wave/front",
 )
 
 
 @dataclass
 class CaseData:
-    """One case file, read whole: arrays by layout name plus parameters and metrics."""
+    """One case file, read whole: arrays by layout name plus parameters and metrics;
+    ``notes`` say which phases the run did not reach."""
 
     path: Path
     arrays: dict[str, np.ndarray]
@@ -50,6 +54,7 @@ class CaseData:
     reason: str
     label: str = ""
     attrs: dict[str, Any] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -145,6 +150,7 @@ def load_case(path: str | Path) -> CaseData:
         status=str(summary["status"]),
         reason=str(summary["reason"]),
         attrs=summary["attrs"],
+        notes=summary["notes"],
     )
 
 
@@ -292,10 +298,19 @@ SHORT = {
     "v_tip_max": "peak tip speed",
     "tension_max": "peak support force $|F_O|$",
     "tension_ratio": "peak $|F_O|/(Mg)$",
-    "whip_duration": "whip duration $t_{fall}-t_{vmax}$",
+    "t_whip_start": "whip start $t_{whip,start}$",
+    "t_whip_end": "whip end $t_{whip,end}$",
+    "whip_duration": "whip duration $t_{whip,end}-t_{whip,start}$",
     "a_tip_max": "peak tip acceleration",
     "lead_over_free_fall": "lead over free fall / L",
+    "t_rebound_apex": "time of the rebound apex",
     "rebound_height": "rebound height",
+    "t_buckling": "buckling onset $t_{buckling}$",
+    "buckling_position": "buckle position from the tip",
+    "buckling_amplitude": "buckle amplitude",
+    "buckling_wavelength": "buckle wavelength",
+    "wave_speed": "wave front speed $c$",
+    "wave_speed_tension": "wave speed $\\sqrt{N/\\mu}$ (eq. 24)",
     "dissipated_fraction": "dissipated fraction at $t_{fall}$",
     "energy_error": "energy closure error",
     "y_tip_min": "lowest tip height",

@@ -20,14 +20,13 @@ linear within +-5 g and logarithmic beyond, because the whip's acceleration
 the unfolding, where the tip accelerates at a few g.
 
 Phase shading (docs/model.md, 'Phases and what to measure'; paper section
-4), from the case file's ``/metrics``:
+4), from the case file's ``/metrics`` (:func:`postprocess.phases.phases`):
 
-* unfolding   0 <= t < t_vmax            (from release while the tip falls;
-                                           white, no shading)
-* whipping    t_vmax <= t <= t_fall      (peak tip speed to the tip's lowest
-                                           point, where its vertical velocity
-                                           turns positive; mid grey)
-* rebounding  t_fall < t <= t_end        (the tip moves up; light grey)
+* unfolding   0 <= t < t_whip_start      (white, no shading)
+* whipping    t_whip_start <= t <= t_whip_end (the tip's velocity within
+                                           45 degrees of horizontal, around
+                                           t_fall; mid grey)
+* rebounding  t_whip_end < t <= t_end    (light grey)
 
 A metric that is NaN (the run did not reach that phase) ends the shading
 there. Shading is drawn for a single case; with several cases each case's
@@ -48,6 +47,7 @@ from chaints.errors import InputError
 
 from . import style
 from .io import CaseData
+from .phases import shade_phases
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -70,48 +70,11 @@ def _decade_above(x: float) -> float:
 # ---------------------------------------------------------------- phases
 
 
-def phases(case: CaseData) -> list[tuple[str, float, float]]:
-    """(name, start, end) of the phases present in the record, per the module docstring."""
-    t = case.time
-    t0, t1 = float(t[0]), float(t[-1])
-    t_vmax, t_fall = case.metric("t_vmax"), case.metric("t_fall")
-    out = []
-    b1 = t1 if math.isnan(t_vmax) else min(t_vmax, t1)
-    out.append(("unfolding", t0, b1))
-    if not math.isnan(t_vmax) and t_vmax < t1:
-        b2 = t1 if math.isnan(t_fall) else min(t_fall, t1)
-        out.append(("whipping", t_vmax, b2))
-        if not math.isnan(t_fall) and t_fall < t1:
-            out.append(("rebounding", t_fall, t1))
-    return out
-
-
-def shade_phases(ax, case: CaseData, scale: float = 1.0, labels: bool = True) -> None:
-    """Shade the phases of ``case`` on ``ax`` (time axis multiplied by ``scale``)."""
-    for name, a, b in phases(case):
-        if name != "unfolding":
-            ax.axvspan(a * scale, b * scale, color=style.PHASE_SHADES[name], lw=0, zorder=0)
-    if labels:
-        for name, a, b in phases(case):
-            if name == "whipping":
-                continue  # too narrow to label in place; named in the legend text below
-            ax.text(
-                (a + b) / 2 * scale,
-                0.98,
-                name,
-                transform=ax.get_xaxis_transform(),
-                ha="center",
-                va="top",
-                fontsize=8,
-                color="#444444",
-            )
-
-
 def phase_note(case: CaseData) -> str:
-    t_vmax, t_fall = case.metric("t_vmax"), case.metric("t_fall")
+    start, end = case.metric("t_whip_start"), case.metric("t_whip_end")
     return (
-        f"shaded: whipping {t_vmax * 1e3:.1f}–{t_fall * 1e3:.1f} ms (dark), "
-        f"rebounding > {t_fall * 1e3:.1f} ms (light)"
+        f"shaded: whipping {start * 1e3:.1f}–{end * 1e3:.1f} ms (dark), "
+        f"rebounding > {end * 1e3:.1f} ms (light)"
     )
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import style
 from .io import CaseData
-from .kinematics import shade_phases
+from .phases import shade_phases
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -111,7 +111,7 @@ def figure(cases: Sequence[CaseData], *, zoom_ms: float = DEFAULT_ZOOM_MS, **_) 
             )
         if single:
             shade_phases(ax, cases[0], scale=1e3)
-            shade_phases(az, cases[0], scale=1e3, labels=False)
+            shade_phases(az, cases[0], scale=1e3, names=())
         t0 = min(peaks)
         t1 = max(peaks)
         az.set_xlim((t0 * 1e3 - zoom_ms), (t1 * 1e3 + zoom_ms))

@@ -3,4 +3,4 @@
 # What does the model give for the narrowest opening of the experiments?
 opening: 0.045
 fps: 2000
-t_end: 0.7
+t_end: 1.0

@@ -11,8 +11,27 @@ fall whose every plotted value a test can compute exactly:
   exactly. T = :func:`fall_ratio` times t_ff;
 * the solver's tip acceleration is y'' plus a whip of ``whip`` g (a Gaussian
   of 1.5 frames at t_fall), so it differs from the filtered one;
+* the solver's tip velocity is (vx, y') with vx = -q (6 L / T) max(s - 1/2, 0),
+  q = :data:`TURN` (the positions do not follow vx). The speed still peaks at
+  T / 2 (q < 1/2), and the velocity points 45 degrees below horizontal
+  (|vx| = |y'|) at t_whip_start = T (1 - q + sqrt(1 + q^2)) / 2 and 45 degrees
+  above at t_whip_end = T (1 + q + sqrt(1 + q^2)) / 2: whip_duration = q T.
+  y' > 0 for all t > T (the cubic rises for ever), so the rebound apex is
+  never reached: t_rebound_apex, rebound_height NaN, and the notes say so;
 * the NE + 1 nodes are evenly spaced along the polyline O = (0, 0) ->
-  (0, y_f) -> (d_o, y_f) -> P with the fold at y_f = (y_P - L) / 2;
+  (0, y_f) -> (d_o, y_f) -> P with the fold at y_f = (y_P - L) / 2, whose
+  length L + d_o is constant: node i is (NE - i) l from the tip along it,
+  l = (L + d_o) / NE. Node velocities are the exact time derivatives: 0 on
+  O's strand, (y', y') / 2 along the bottom, (0, y') on the falling strand;
+* the falling strand stays straight, so nothing buckles; the buckling metrics
+  are set: t_buckling = T / 4, buckling_position = 0.2 L, buckling_amplitude
+  = 5 mm, buckling_wavelength = 0.3 L;
+* the element tension is the hanging chain's, N_e = mu g (NE - e - 1/2) l
+  (mu = M / L; element e joins nodes e and e + 1), at every frame;
+* the wave front runs up from 0.1 L at t_whip_start at c = :data:`WAVE_SPEED`,
+  s_f = 0.1 L + c (t - t_whip_start) (NaN before, and past O): wave_speed = c;
+  wave_speed_tension = the mean over the frames of the whip window of
+  sqrt(N / mu) of the front's element, sqrt(g (floor(s_f / l) + 1/2) l);
 * the support force is F_O = -(0.3, 1) M g (0.5 + A exp(-((t - T)/w)^2)):
   |F_O| / (M g) = sqrt(1.09) (0.5 + A), peak at T (A = :func:`tension_peak`);
 * the energies close to a known error: released -Delta U_g = R, E_k = 0.6 R,
@@ -39,6 +58,8 @@ from chaints.study import Study, make_study
 BASE = {"n_elements": 10, "fps": 200.0, "t_end": 0.55}
 CONTINUUM = 0.84721
 FORCE_DIRECTION = np.array([-0.3, -1.0])  # F_O / |F_O|, up to the norm sqrt(1.09)
+TURN = 0.04  # q: the whip lasts q T
+WAVE_SPEED = 10.0  # m/s, the wave front's
 
 
 def fall_ratio(case: Case) -> float:
@@ -85,6 +106,19 @@ class Motion:
         w = 1.5 / self.case.fps
         return self.tip_a(t) + self.whip * self.g * np.exp(-(((np.asarray(t) - self.T) / w) ** 2))
 
+    def solver_vx(self, t):
+        """The solver's horizontal tip velocity, which turns the velocity through the whip."""
+        s = np.asarray(t) / self.T
+        return -TURN * 6 * self.L * np.maximum(s - 0.5, 0.0) / self.T
+
+    @property
+    def t_whip_start(self) -> float:
+        return self.T * (1 - TURN + math.hypot(1, TURN)) / 2
+
+    @property
+    def t_whip_end(self) -> float:
+        return self.T * (1 + TURN + math.hypot(1, TURN)) / 2
+
     # -- the chain
     def nodes(self, t) -> np.ndarray:
         """(frame, node, [x, y]): NE + 1 nodes evenly spaced along O -> fold -> P."""
@@ -96,6 +130,44 @@ class Motion:
             s = np.linspace(0.0, arc[-1], self.case.n_elements + 1)
             out.append(np.stack([np.interp(s, arc, corners[:, k]) for k in (0, 1)], axis=1))
         return np.array(out)
+
+    @property
+    def spacing(self) -> float:
+        """l, the arc length between nodes (the polyline is L + d_o long at every frame)."""
+        return (self.L + self.d_o) / self.case.n_elements
+
+    def node_velocities(self, t) -> np.ndarray:
+        """(frame, node, [vx, vy]): d/dt of :meth:`nodes`, segment by segment."""
+        s = np.arange(self.case.n_elements + 1) * self.spacing  # arc from O
+        out = []
+        for yp, v in zip(np.atleast_1d(self.tip_y(t)), np.atleast_1d(self.tip_v(t)), strict=True):
+            depth = (self.L - yp) / 2  # |y_f|, the fold's depth, moving at -v / 2
+            bottom = (s >= depth) & (s < depth + self.d_o)
+            falling = s >= depth + self.d_o
+            vel = np.zeros((s.size, 2))
+            vel[bottom] = v / 2
+            vel[falling, 1] = v
+            out.append(vel)
+        return np.array(out)
+
+    def tension(self, t) -> np.ndarray:
+        """N [N], (frame, element): the hanging chain's, mu g times the arc below the element."""
+        ne = self.case.n_elements
+        arc = (ne - np.arange(ne) - 0.5) * self.spacing
+        return np.broadcast_to(self.M / self.L * self.g * arc, (np.size(t), ne)).copy()
+
+    # -- the wave
+    def front(self, t) -> np.ndarray:
+        """s_f [m], the wave front's arc length from the tip: NaN before t_whip_start, past O."""
+        t = np.asarray(t, dtype=float)
+        s = 0.1 * self.L + WAVE_SPEED * (t - self.t_whip_start)
+        return np.where((t >= self.t_whip_start) & (s <= self.L + self.d_o), s, math.nan)
+
+    def front_speed(self) -> float:
+        """sqrt(N / mu) of the front's element, averaged over the frames of the whip window."""
+        t = self.time[(self.time >= self.t_whip_start) & (self.time <= self.t_whip_end)]
+        n = np.floor(self.front(t) / self.spacing)  # whole elements between tip and front
+        return float(np.mean(np.sqrt(self.g * (n + 0.5) * self.spacing)))
 
     # -- the support
     def force(self, t) -> np.ndarray:
@@ -136,11 +208,21 @@ class Motion:
             "time": t,
             "nodes/position": self.nodes(t),
             "tip/position": np.stack([zero + self.d_o, y], axis=1),
-            "tip/velocity": np.stack([zero, v], axis=1),
+            "nodes/velocity": self.node_velocities(t),
+            "tip/velocity": np.stack([self.solver_vx(t), v], axis=1),
             "tip/acceleration": np.stack([zero, self.solver_a(t)], axis=1),
             "support/force": self.force(t),
+            "elements/tension": self.tension(t),
+            "wave/front": self.front(t),
             **self.energies(t),
         }
+
+    def notes(self) -> list[str]:
+        """The case file's notes: the rebound apex is never reached."""
+        return [
+            f"the rebound apex was not reached by t = {self.time[-1]:.6g} s: "
+            "t_rebound_apex, rebound_height NaN"
+        ]
 
     def metrics(self) -> dict[str, float]:
         """Every metric of :data:`chaints.quantities.METRICS`, from the formulas."""
@@ -165,11 +247,20 @@ class Motion:
             "t_fx_max": T,
             "fy_max": f_max / math.sqrt(1.09),
             "t_fy_max": T,
-            "whip_duration": T / 2,
+            "t_whip_start": self.t_whip_start,
+            "t_whip_end": self.t_whip_end,
+            "whip_duration": TURN * T,
             "lead_over_free_fall": float(
                 np.max(-0.5 * self.g * t[before] ** 2 - self.tip_y(t[before])) / L
             ),
-            "rebound_height": float(self.tip_y(self.case.t_end)) + L,
+            "t_rebound_apex": math.nan,
+            "rebound_height": math.nan,
+            "t_buckling": T / 4,
+            "buckling_position": 0.2 * L,
+            "buckling_amplitude": 5e-3,
+            "buckling_wavelength": 0.3 * L,
+            "wave_speed": WAVE_SPEED,
+            "wave_speed_tension": self.front_speed(),
             "dissipated_fraction": float(e["energy/dissipated"][1] / released[1]),
             "energy_error": float(np.max(np.abs(self.closure(t))) / released[2]),
         }
@@ -212,6 +303,7 @@ def write_case(
         status=status,
         reason=reason,
         extra_attrs=extra_attrs,
+        notes=m.notes(),
     )
     return m
 

@@ -24,7 +24,7 @@ LAYERS = {
         "options",
     ],
     "schema": ["case", "study"],
-    "numerics": ["model", "state", "metrics", "recorder", "events"],
+    "numerics": ["model", "state", "wave", "buckling", "metrics", "recorder", "events"],
     "files": ["casefile", "ledger", "store", "dataset", "progress", "status"],
     "petsc": ["reasons", "equilibrium", "problem", "run"],
     "parallel": ["batchjob", "queue", "sweep"],
@@ -91,6 +91,8 @@ def test_files_study_dataset_and_figures_need_no_petsc():
         "postprocess.support",
         "postprocess.freefall",
         "postprocess.animate",
+        "postprocess.phases",
+        "postprocess.wave",
     ]
     code = (
         "import importlib, sys\n"

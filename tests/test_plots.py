@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 import xarray as xr
 from matplotlib.colors import to_hex
+from matplotlib.text import Annotation
 from numpy.testing import assert_allclose, assert_array_equal
 from PIL import Image
 from scipy.integrate import quad
@@ -35,7 +36,19 @@ from scipy.signal import savgol_filter
 
 from chaints.cli import main
 from chaints.errors import InputError
-from postprocess import energy, freefall, io, kinematics, maps, sequence, style, support
+from chaints.wave import arc_from_tip, turn_rate
+from postprocess import (
+    energy,
+    freefall,
+    io,
+    kinematics,
+    maps,
+    phases,
+    sequence,
+    style,
+    support,
+    wave,
+)
 
 import synthetic
 
@@ -126,11 +139,13 @@ def spans(ax) -> list[tuple[float, float, str]]:
 
 
 def assert_phases(ax, m: synthetic.Motion, scale: float = 1.0) -> None:
-    """Shaded: whipping t_vmax = T/2 to t_fall = T, rebounding T to the end (``scale`` on time)."""
+    """Shaded: whipping t_whip_start to t_whip_end, rebounding from there to the end
+    (``scale`` on time)."""
     got = spans(ax)
     assert [c for *_, c in got] == [WHIPPING, REBOUNDING]
+    ws, we = m.t_whip_start, m.t_whip_end
     assert_allclose(
-        [s[:2] for s in got], np.array([[m.T / 2, m.T], [m.T, m.time[-1]]]) * scale, rtol=1e-12
+        [s[:2] for s in got], np.array([[ws, we], [we, m.time[-1]]]) * scale, rtol=1e-12
     )
 
 
@@ -296,8 +311,8 @@ def test_kinematics_one_case(one):
     assert fig.get_suptitle() == (
         "velocity, acceleration: Savitzky–Golay on the frames, window 11 frames, order 3; "
         "thin lines: the solver's own values\n"
-        f"shaded: whipping {m.T / 2 * 1e3:.1f}–{m.T * 1e3:.1f} ms (dark), "
-        f"rebounding > {m.T * 1e3:.1f} ms (light)"
+        f"shaded: whipping {m.t_whip_start * 1e3:.1f}–{m.t_whip_end * 1e3:.1f} ms (dark), "
+        f"rebounding > {m.t_whip_end * 1e3:.1f} ms (light)"
     )
 
 
@@ -520,6 +535,252 @@ def test_default_output_next_to_input(tmp_path, capsys, saved):
     assert capsys.readouterr().out.strip() == f"written: {tmp_path / 'case_energy.png'}"
     assert (tmp_path / "case_energy.png").is_file()
     assert saved[0].axes[0].get_title() == "case ($d_o$ = 0.045 m): energy ledger"
+
+
+# ------------------------------------------------------------------ phases
+
+
+def top_names(ax) -> tuple[list[float], list[str]]:
+    """Positions and texts of the events named on the top axis of ``ax``."""
+    (top,) = ax.child_axes
+    return list(top.get_xticks()), [x.get_text() for x in top.get_xticklabels()]
+
+
+def arrows(ax) -> list:
+    """The annotations of ``ax`` that draw an arrow."""
+    return [x for x in ax.texts if isinstance(x, Annotation) and x.arrow_patch is not None]
+
+
+def test_phases_shading_events_and_markers(one):
+    path, m = one
+    (c,) = io.load_cases([path])
+    fig = phases.figure(c)
+    ah, zh, av, zv = fig.axes
+    t, T, ms = m.time, m.T, m.time * 1e3
+    ws, we = m.t_whip_start, m.t_whip_end
+    # the synthetic tip velocity is 45 degrees below, then above horizontal at the metrics
+    assert m.solver_vx(ws) == pytest.approx(m.tip_v(ws)) and m.tip_v(ws) < 0
+    assert -m.solver_vx(we) == pytest.approx(m.tip_v(we)) and m.tip_v(we) > 0
+    for a in (ah, zh):
+        assert_line(labelled(a)["tip height $y$"], ms, m.tip_y(t))
+    for a in (av, zv):
+        lines = labelled(a)
+        assert_line(lines["tip speed $|v|$"], ms, np.hypot(m.solver_vx(t), m.tip_v(t)))
+        assert_line(lines["vertical velocity $v_y$"], ms, m.tip_v(t))
+    for a in (ah, zh, av, zv):
+        got = spans(a)
+        assert [col for *_, col in got] == [WHIPPING, REBOUNDING]
+        assert_allclose([s[:2] for s in got], np.array([[ws, we], [we, t[-1]]]) * 1e3, rtol=1e-12)
+        # every event but the rebound apex, which the synthetic tip never reaches
+        assert_allclose(vlines(a), np.array([T / 4, T / 2, ws, T, we]) * 1e3, rtol=1e-12)
+    x, names = top_names(ah)
+    assert names == ["$t_{buckling}$"]
+    assert_allclose(x, [T / 4 * 1e3], rtol=1e-12)
+    x, names = top_names(zh)
+    assert names == ["$t_{vmax}$", "$t_{whip,start}$", "$t_{fall}$", "$t_{whip,end}$"]
+    assert_allclose(x, np.array([T / 2, ws, T, we]) * 1e3, rtol=1e-12)
+    for a in (ah, zh):  # the lowest point
+        assert_allclose(markers(a), [[T * 1e3, -m.L]], rtol=1e-12)
+    assert 1.5 * m.L / T == pytest.approx(np.hypot(m.solver_vx(T / 2), m.tip_v(T / 2)))
+    for a in (av, zv):  # the peak speed, on the speed curve
+        assert_allclose(markers(a), [[T / 2 * 1e3, 1.5 * m.L / T]], rtol=1e-12)
+    assert not arrows(ah)
+    assert [x.get_text() for x in av.texts] == ["unfolding", "rebounding"]
+    assert [x.get_text() for x in zv.texts] == ["whipping"]
+    assert_allclose(ah.get_xlim(), (0, t[-1] * 1e3))
+    assert_allclose(zh.get_xlim(), (T / 2 * 1e3 - 5, we * 1e3 + 5), rtol=1e-12)
+    inside = (t >= T / 2 - 5e-3) & (t <= we + 5e-3)
+    lo, hi = m.tip_y(t[inside]).min(), m.tip_y(t[inside]).max()
+    assert_allclose(zh.get_ylim(), (lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo)))
+    assert zh.get_title() == "zoom: the whip ± 5 ms"
+    assert ah.get_title() == "one ($d_o$ = 0.045 m): phases of the fall"
+    assert fig.get_suptitle() == (
+        f"events: $t_{{buckling}}$ {T / 4 * 1e3:.1f} ms, $t_{{vmax}}$ {T / 2 * 1e3:.1f} ms, "
+        f"$t_{{whip,start}}$ {ws * 1e3:.1f} ms, $t_{{fall}}$ {T * 1e3:.1f} ms, "
+        f"$t_{{whip,end}}$ {we * 1e3:.1f} ms\n"
+        f"whip duration {synthetic.TURN * T * 1e3:.2f} ms\n"
+        "note: the rebound apex was not reached by t = 0.55 s: t_rebound_apex, rebound_height NaN"
+    )
+
+
+def test_phases_rebound_apex_and_height(tmp_path, saved):
+    path = tmp_path / "apex.h5"
+    apex, h = 0.53, 0.2
+    m = synthetic.case_file(path, metrics={"t_rebound_apex": apex, "rebound_height": h})
+    assert _plot("phases", path, "--zoom-ms", "2", "-o", tmp_path / "p.png") == 0
+    ah, zh, *_ = saved[0].axes
+    assert_allclose(
+        vlines(ah), np.array([m.T / 4, m.T / 2, m.t_whip_start, m.T, m.t_whip_end, apex]) * 1e3
+    )
+    assert top_names(ah)[1] == ["$t_{buckling}$", "$t_{apex}$"]
+    assert_allclose(markers(ah), [[m.T * 1e3, -m.L], [apex * 1e3, h - m.L]], rtol=1e-12)
+    (arrow,) = arrows(ah)
+    assert_allclose([arrow.xy, arrow.xyann], [[apex * 1e3, h - m.L], [apex * 1e3, -m.L]])
+    (base,) = [ln for ln in ah.lines if list(ln.get_ydata()) == [-m.L, -m.L]]
+    assert_allclose(base.get_xdata(), [m.T * 1e3, apex * 1e3])  # y_tip_min, from t_fall
+    (label,) = [x for x in ah.texts if x.get_text() == "rebound height\n0.2 m"]
+    assert_allclose(label.xy, [apex * 1e3, h / 2 - m.L])
+    assert_allclose(zh.get_xlim(), (m.T / 2 * 1e3 - 2, m.t_whip_end * 1e3 + 2), rtol=1e-12)
+    assert "; rebound height 0.2 m" in saved[0].get_suptitle()
+
+
+NAN = math.nan
+
+
+@pytest.mark.parametrize(
+    "missing, shaded",
+    [
+        ({"t_whip_start": NAN}, [("t_whip_end", "end", REBOUNDING)]),
+        ({"t_whip_end": NAN}, [("t_whip_start", "end", WHIPPING)]),
+        ({"t_whip_start": NAN, "t_whip_end": NAN, "t_buckling": NAN}, []),
+    ],
+    ids=["no-whip-start", "no-whip-end", "no-whip"],
+)
+def test_phases_missing_events_not_drawn(tmp_path, missing, shaded):
+    path = tmp_path / "case.h5"
+    m = synthetic.case_file(path, metrics=missing)
+    fig = phases.figure(io.load_cases([path])[0])
+    times = {"t_whip_start": m.t_whip_start, "t_whip_end": m.t_whip_end, "end": m.time[-1]}
+    events = {"t_buckling": m.T / 4, "t_vmax": m.T / 2, "t_fall": m.T, **times}
+    drawn = sorted(v for k, v in events.items() if k != "end" and k not in missing)
+    for a in fig.axes:
+        got = spans(a)
+        assert [col for *_, col in got] == [col for *_, col in shaded]
+        want = [[times[start] * 1e3, times[end] * 1e3] for start, end, _ in shaded]
+        assert_allclose([s[:2] for s in got], want)
+        assert_allclose(vlines(a), np.array(drawn) * 1e3)
+    ah, zh = fig.axes[:2]
+    assert top_names(ah)[1] == ([] if "t_buckling" in missing else ["$t_{buckling}$"])
+    assert len(top_names(zh)[1]) == 4 - len(missing.keys() - {"t_buckling"})
+
+
+def test_phases_nothing_reached(tmp_path):
+    path = tmp_path / "case.h5"
+    synthetic.case_file(path, metrics=dict.fromkeys(phases.EVENTS, NAN))
+    fig = phases.figure(io.load_cases([path])[0])
+    ah, zh, av, zv = fig.axes
+    for a in fig.axes:
+        assert not spans(a) and not vlines(a)
+    assert not markers(ah).size and not arrows(ah)
+    assert (
+        [x.get_text() for x in zh.texts]
+        == [x.get_text() for x in zv.texts]
+        == ["no whip in the record"]
+    )
+    assert not zh.lines
+    assert fig.get_suptitle().startswith("events: none in the record\n")
+
+
+# ------------------------------------------------------------------ wave
+
+
+def rate(m: synthetic.Motion, frames) -> np.ndarray:
+    """|thetadot| of the synthetic nodes at ``frames`` (the helper of chaints.wave)."""
+    t = m.time[frames]
+    return np.abs(turn_rate(m.nodes(t), m.node_velocities(t)))
+
+
+def assert_map(ax, m: synthetic.Motion, frames, top: float) -> None:
+    """``ax`` shows log10 |thetadot| at the interior nodes of ``frames``, floored 4 decades
+    below ``top``, against time [ms] and arc length from the tip."""
+    (mesh,) = ax.collections
+    t = m.time[frames]
+    xy_ = mesh.get_coordinates()
+    assert_allclose(xy_[..., 0], np.broadcast_to(t[:, None] * 1e3, xy_.shape[:2]))
+    assert_allclose(xy_[..., 1], arc_from_tip(m.nodes(t))[:, 1:-1])
+    assert_allclose(mesh.get_array(), np.log10(np.maximum(rate(m, frames), 10 ** (top - 4))))
+    assert (mesh.norm.vmin, mesh.norm.vmax) == pytest.approx((top - 4, top))
+    assert_allclose(ax.get_xlim(), (t[0] * 1e3, t[-1] * 1e3))
+
+
+def test_wave_map_front_and_fitted_speed(one):
+    path, m = one
+    (c,) = io.load_cases([path])
+    fig = wave.figure(c)
+    a_map, a_zoom, *_ = fig.axes
+    t, ws, we = m.time, m.t_whip_start, m.t_whip_end
+    full = np.flatnonzero(t >= ws - 5e-3)
+    near = np.flatnonzero((t >= ws - 5e-3) & (t <= we + 5e-3))
+    top = math.log10(rate(m, full).max())
+    assert_map(a_map, m, full, top)
+    assert_map(a_zoom, m, near, top)  # the same colours
+    assert np.isfinite(m.front(t)).sum() == np.sum(t >= ws) and m.front(ws) == 0.1 * m.L
+    whip = (t >= ws) & (t <= we)
+    t_mean, s_mean = t[whip].mean(), m.front(t[whip]).mean()
+    for ax in (a_map, a_zoom):
+        lines = labelled(ax)
+        assert_line(lines["front (/wave/front)"], t * 1e3, m.front(t))
+        fit = lines["fit over the whip: c = 10 m/s"]
+        # the front is straight: its fitted line is the front itself over the whip window
+        assert_line(fit, [ws * 1e3, we * 1e3], m.front([ws, we]), rtol=1e-12)
+        c_n = m.front_speed()
+        (tension,) = [ln for k, ln in lines.items() if k.startswith("eq. 24:")]
+        assert tension.get_label() == f"eq. 24: $\\sqrt{{N/\\mu}}$ = {c_n:.3g} m/s"
+        for line, speed in ((fit, synthetic.WAVE_SPEED), (tension, c_n)):
+            x, y = xy(line).T
+            assert (y[1] - y[0]) / (x[1] - x[0]) * 1e3 == pytest.approx(speed, rel=1e-12)
+            assert np.interp(t_mean * 1e3, x, y) == pytest.approx(s_mean, rel=1e-12)
+    assert a_map.get_ylabel() == "arc length from the tip [m]"
+    assert a_map.get_title() == "(a) one ($d_o$ = 0.045 m): bending rate along the chain"
+    assert a_zoom.get_title() == "(b) the whip ± 5 ms"
+    assert fig.axes[-1].get_ylabel() == "$\\log_{10}|\\dot\\theta|$ [rad s$^{-1}$]"
+
+
+def test_wave_buckle_snapshot_and_profile(one):
+    path, m = one
+    fig = wave.figure(io.load_cases([path])[0])
+    ac, ad = fig.axes[2:4]
+    k = round(m.T / 4 * 200.0)  # the frame nearest t_buckling = T / 4
+    tk = m.time[k]
+    (x,) = m.nodes(tk)
+    lines = labelled(ac)
+    assert_line(lines["chain"], x[:, 0], x[:, 1])
+    # the falling strand: the nodes past the bottom's corner, straight up to the tip
+    depth = (m.L - m.tip_y(tk)) / 2
+    first = int(np.ceil((depth + m.d_o) / m.spacing))
+    assert_line(lines["falling strand"], x[first:, 0], x[first:, 1])
+    assert_allclose(lines["falling strand"].get_xdata(), m.d_o)
+    assert_line(lines["chord"], x[[first, -1], 0], x[[first, -1], 1])
+    # the buckle 0.2 L below the tip on the straight strand
+    assert_allclose(xy(lines["buckle"]), [[m.d_o, m.tip_y(tk) - 0.2 * m.L]], rtol=1e-12)
+    assert ac.get_title() == f"(c) the chain at {tk * 1e3:.1f} ms"
+    prof = labelled(ad)
+    s = (m.case.n_elements - np.arange(first, m.case.n_elements + 1)) * m.spacing
+    assert_line(prof[f"{tk * 1e3:.1f} ms"], s, np.zeros_like(s), atol=1e-12)
+    (x0,) = m.nodes(0.0)  # at release: the same straight strand, L / 2 long
+    first0 = int(np.ceil((m.L / 2 + m.d_o) / m.spacing))
+    s0 = (m.case.n_elements - np.arange(first0, m.case.n_elements + 1)) * m.spacing
+    assert_line(prof["0 ms (release)"], s0, np.zeros_like(s0), atol=1e-12)
+    assert list(prof["buckle position"].get_xdata()) == [0.2 * m.L] * 2
+    assert ad.get_title() == (
+        f"(d) buckling from {m.T / 4 * 1e3:.1f} ms: amplitude 5 mm, wavelength "
+        f"{0.3 * m.L * 1e3:.3g} mm\n"
+        "(amplitude, wavelength and buckle position where the bow grew most)"
+    )
+
+
+def test_wave_without_buckling_or_speeds_through_the_command(tmp_path, saved):
+    path = tmp_path / "case.h5"
+    gone = ("t_buckling", "buckling_position", "buckling_amplitude", "buckling_wavelength")
+    m = synthetic.case_file(
+        path, metrics=dict.fromkeys((*gone, "wave_speed", "wave_speed_tension"), NAN)
+    )
+    out = tmp_path / "w.png"
+    assert _plot("wave", path, "--times-ms", "400,520", "--zoom-ms", "10", "-o", out) == 0
+    assert out.is_file()
+    a_map, a_zoom, ac, ad, _ = saved[0].axes
+    t = m.time
+    full = np.flatnonzero((t >= 0.4) & (t <= 0.52))
+    near = np.flatnonzero((t >= m.t_whip_start - 0.01) & (t <= m.t_whip_end + 0.01))
+    top = math.log10(rate(m, full).max())
+    assert_map(a_map, m, full, top)
+    assert_map(a_zoom, m, near, top)
+    for ax in (a_map, a_zoom):  # the front only: no speeds to draw
+        assert list(labelled(ax)) == ["front (/wave/front)"]
+    assert not ac.axison and not ac.lines
+    assert [x.get_text() for x in ad.texts] == [
+        "no buckling: the falling strand's bow\nnever grew by 3 mm"
+    ]
 
 
 # ------------------------------------------------------------------ map
@@ -784,6 +1045,20 @@ def test_time_outside_the_record(capsys, one):
     )
 
 
+def test_wave_bad_window(capsys, one):
+    _one_line_error(
+        capsys,
+        "wave",
+        one[0],
+        "--times-ms",
+        "500",
+        needle="--times-ms: the wave map takes two increasing times T0,T1 (ms)",
+    )
+    _one_line_error(
+        capsys, "wave", one[0], "--times-ms", "501,502", needle="--times-ms: fewer than two frames"
+    )
+
+
 def test_dataset_without_variable(capsys, grid, tmp_path):
     nc = grid[1]
     with xr.open_dataset(nc) as ds:
@@ -875,7 +1150,9 @@ def _read(path: Path) -> tuple[dict, dict]:
                 "time",
                 "nodes/position",
                 "tip/position",
+                "tip/velocity",
                 "support/force",
+                "wave/front",
                 "energy/kinetic",
                 "energy/gravity",
                 "energy/axial",
@@ -944,6 +1221,25 @@ def test_energy_end_to_end(smoke, saved, tmp_path):
     ug = a["energy/gravity"]
     line = labelled(saved[0].axes[0])["gravitational energy released $-\\Delta U_g$"]
     assert_line(line, a["time"] * 1e3, -(ug - ug[0]) * 1e3)
+
+
+@pytest.mark.petsc
+def test_phases_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(1.0, 0.045)]
+    assert _plot("phases", f, "-o", tmp_path / "p.png") == 0
+    a, at = _read(f)
+    ah, _, av, _ = saved[0].axes
+    assert_line(labelled(av)["tip speed $|v|$"], a["time"] * 1e3, np.hypot(*a["tip/velocity"].T))
+    assert spans(ah)[0][:2] == pytest.approx((at["t_whip_start"] * 1e3, at["t_whip_end"] * 1e3))
+
+
+@pytest.mark.petsc
+def test_wave_end_to_end(smoke, saved, tmp_path):
+    f = smoke[1][(1.0, 0.045)]
+    assert _plot("wave", f, "-o", tmp_path / "w.png") == 0
+    a, _ = _read(f)
+    line = labelled(saved[0].axes[0])["front (/wave/front)"]
+    assert_line(line, a["time"] * 1e3, a["wave/front"])
 
 
 @pytest.mark.petsc

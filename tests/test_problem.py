@@ -116,8 +116,8 @@ def test_dissipation_slows_the_fall_toward_free_fall(t2_small, conservative):
     assert m["fall_ratio"] > conservative[0].metrics["fall_ratio"]
     assert m["lead_over_free_fall"] > 0.05  # the tip gets ahead of a dropped ball
     assert m["tension_ratio"] > 5  # the whip pulls hard on O
-    assert m["t_vmax"] < m["t_fall"] and m["whip_duration"] > 0
-    assert m["rebound_height"] > 0.05
+    assert m["t_whip_start"] < m["t_fall"] < m["t_whip_end"]
+    assert 0.003 < m["whip_duration"] < 0.01  # 5.6 ms on T2 (NE = 100)
 
 
 def test_case_file_layout(t2_small):
@@ -128,6 +128,13 @@ def test_case_file_layout(t2_small):
     assert a["nodes/position"].shape == (F, 41, 2)
     for name in ("tip/position", "tip/velocity", "tip/acceleration", "support/force"):
         assert a[name].shape == (F, 2)
+    assert a["elements/tension"].shape == (F, 40) and a["wave/front"].shape == (F,)
+    assert np.isnan(a["wave/front"][a["time"] < s["metrics"]["t_whip_start"]]).all()
+    # t_end = 0.6 s ends before the rebound's apex: NaN, and the file says why
+    assert math.isnan(s["metrics"]["t_rebound_apex"]) and math.isnan(s["metrics"]["rebound_height"])
+    assert s["notes"] == [
+        "the rebound apex was not reached by t = 0.6 s: t_rebound_apex, rebound_height NaN"
+    ]
     np.testing.assert_allclose(np.diff(a["time"]), 1 / 2000, rtol=1e-9)
     np.testing.assert_array_equal(a["tip/position"], a["nodes/position"][:, -1])
     assert s["params"]["n_elements"] == 40 and s["params"]["k_contact"] == 9.21e5
@@ -246,3 +253,90 @@ def test_max_wall_keeps_its_reason_and_the_frames(tmp_path):
     t = casefile.read_arrays(tmp_path / "w.h5", ["time"])["time"]
     assert t.size > 10 and t[-1] <= res.solver["t_reached"]
     assert casefile.read_summary(tmp_path / "w.h5")["reason"] == res.reason
+
+
+class EllipticTip:
+    """A 'chain' whose tip runs the ellipse x = a cos(w t), y = -b sin(w t), as the
+    :class:`~chaints.events.PhaseEvents` see it: u = (x, y, vx, vy), a = -w^2 x."""
+
+    a, b, w = 0.5, 0.3, 2 * math.pi
+
+    def nodes(self, u):
+        X = np.array([[0.0, 0.0], [u[0], u[1]]])
+        V = np.array([[0.0, 0.0], [u[2], u[3]]])
+        return X, V
+
+    def tip_acceleration(self, X, V):
+        return tuple(-(self.w**2) * X[-1])
+
+
+def test_phase_events_under_a_real_ts_on_an_elliptic_tip_track():
+    """Lowest point at w t = pi/2, 45-degree turns at tan(w t) = b/a before it and
+    -b/a after it, apex at 3 pi/2 with a rise of 2 b: all located to 1e-7 s."""
+    from petsc4py import PETSc
+
+    from chaints.events import PhaseEvents
+    from chaints.recorder import Recorder
+
+    tip = EllipticTip()
+    w = tip.w
+
+    def rhs(ts, t, U, F):
+        u = U.getArray(readonly=True)
+        F.setArray([u[2], u[3], -(w**2) * u[0], -(w**2) * u[1]])
+
+    rec = Recorder(100.0, lambda u: (0.0,) * 5, lambda u: 0.0, scratch=None)
+    ev = PhaseEvents(tip, rec, length=1.0, stop_after_fall=None, t_end=1.0)
+    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
+    ts.setType(PETSc.TS.Type.RK)
+    ts.setRKType("5dp")
+    ts.setRHSFunction(rhs, PETSc.Vec().createSeq(4, comm=PETSc.COMM_SELF))
+    ts.setTolerances(rtol=1e-10, atol=1e-12)
+    ts.setTimeStep(1e-4)
+    ts.setMaxTime(1.0)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    ts.setEventHandler(list(ev.directions), list(ev.terminate), ev.indicator, ev.postevent)
+    ts.setEventTolerances(vtol=list(ev.tolerances))
+    U = PETSc.Vec().createWithArray(np.array([tip.a, 0.0, 0.0, -tip.b * w]))
+    ts.solve(U)
+    turn = math.atan(tip.b / tip.a)
+    assert ev.t_fall == pytest.approx(0.25, abs=1e-7)
+    assert ev.phases["t_whip_start"] == pytest.approx(turn / w, abs=1e-7)
+    assert ev.phases["t_whip_end"] == pytest.approx((math.pi - turn) / w, abs=1e-7)
+    assert ev.phases["t_rebound_apex"] == pytest.approx(0.75, abs=1e-7)
+    assert ev.phases["y_tip_apex"] - ev.state_at_fall[0][-1, 1] == pytest.approx(2 * tip.b)
+
+
+@pytest.fixture(scope="module")
+def t2_phases(tmp_path_factory):
+    """Paper test T2 (NE = 100) to t_end = 1.0 s at 2000 fps and to 0.9 s at 500 fps."""
+    base = Case(opening=0.045)
+    out = {}
+    for t_end, fps in ((1.0, 2000.0), (0.9, 500.0)):
+        res = run_case(base.replace(t_end=t_end, fps=fps))
+        assert res.status == "ok", res.reason
+        out[t_end] = res.metrics
+    return out
+
+
+def test_t2_phase_times_do_not_depend_on_t_end_once_reached(t2_phases):
+    long, short = t2_phases[1.0], t2_phases[0.9]
+    assert long["t_rebound_apex"] < 0.9
+    for k in ("t_fall", "t_whip_start", "t_whip_end", "t_rebound_apex", "rebound_height"):
+        assert short[k] == pytest.approx(long[k], rel=1e-9, abs=1e-12), k
+
+
+def test_t2_phases_and_phenomena(t2_phases):
+    """The measured values of docs/model.md, "Measured metrics of T2, T4 and T5"."""
+    m = t2_phases[1.0]
+    assert m["t_vmax"] < m["t_whip_start"] < m["t_fall"] < m["t_whip_end"]
+    assert m["whip_duration"] == pytest.approx(5.56e-3, rel=0.02)
+    assert m["t_rebound_apex"] == pytest.approx(0.823, rel=0.01)
+    assert m["rebound_height"] == pytest.approx(0.755, rel=0.01)
+    # the fall's whip: a buckle of about 26 mm grows on the falling strand, onset ~60 ms
+    assert m["buckling_amplitude"] == pytest.approx(0.0263, rel=0.05)
+    assert 0.03 < m["t_buckling"] < 0.1
+    assert 0.0 < m["buckling_position"] < 0.76 and m["buckling_wavelength"] > 0.1
+    # eq. 24 holds in the model: front speed and sqrt(N / mu) at the front agree
+    assert m["wave_speed"] == pytest.approx(m["wave_speed_tension"], rel=0.05)
+    assert 8.0 < m["wave_speed"] < 16.0

@@ -81,8 +81,8 @@ def exact_work(t: float) -> float:
 
 
 def observe(u: np.ndarray) -> tuple:
-    """(a_tip, v_tip, tension, fx, fy, y_tip) as simple functions of the state."""
-    return (abs(u[3]), abs(u[2]), u[0] ** 2, abs(u[0]), abs(u[1]), u[1])
+    """(a_tip, v_tip, tension, fx, fy) as simple functions of the state."""
+    return (abs(u[3]), abs(u[2]), u[0] ** 2, abs(u[0]), abs(u[1]))
 
 
 # irregular steps; 0.0125 ends exactly on a frame, some steps hold no frame, one holds many
@@ -119,7 +119,7 @@ def test_extrema_over_steps_and_frames(recorded):
         values = [observe(u_of(t))[k] for t in samples]
         best = int(np.argmax(values))
         assert rec.extrema[name] == pytest.approx((values[best], samples[best]), rel=1e-14)
-    assert "y_after_fall" not in rec.extrema and math.isnan(rec.work_at_fall)
+    assert math.isnan(rec.work_at_fall)
 
 
 def test_fall_splits_the_extrema_and_marks_the_work():
@@ -128,17 +128,13 @@ def test_fall_splits_the_extrema_and_marks_the_work():
 
     def monitor(ts_, step, t, U):
         if t == 0.0125 and not rec.fallen:  # the event handler runs before the monitor
-            rec.fall(t, tip_speed=123.0, y_tip=-5.0)
+            rec.fall(t, tip_speed=123.0)
         rec(ts_, step, t, U)
 
     ts.run(monitor)
     assert rec.t_fall == 0.0125
     assert rec.work_at_fall == pytest.approx(exact_work(0.0125), rel=1e-13)
     assert rec.extrema["v_tip"] == (123.0, 0.0125)  # speeds after the fall are ignored
-    after = [t for t in sorted(set(STEPS) | set(rec.times)) if t >= 0.0125]
-    ys = [u_of(t)[1] for t in after]
-    best = int(np.argmax(ys))
-    assert rec.extrema["y_after_fall"] == pytest.approx((ys[best], after[best]), rel=1e-14)
 
 
 class Held:
@@ -149,7 +145,7 @@ class Held:
         return self.u
 
 
-def test_phase_events_are_armed_by_depth_and_stop_after_the_fall():
+def test_phase_events_are_armed_by_depth_and_switch_at_the_fall():
     case = Case(n_elements=4, opening=0.1)
     chain = ChainState(case)
     rec = Recorder(FPS, observe, power, scratch=None)
@@ -159,23 +155,43 @@ def test_phase_events_are_armed_by_depth_and_stop_after_the_fall():
     X[1:, 0] = np.linspace(0.01, 0.1, 4)
     X[1:, 1] = [-0.3, -0.6, -0.6, -0.3]
     V[-1] = (0.5, -2.0)
-    fvalue = np.zeros(2)
+    fvalue = np.zeros(6)
 
-    X[-1, 1] = -0.01 * case.length + 1e-6  # not yet 1 % of L down: held
-    ev.indicator(None, 0.1, Held(chain.pack(X, V)), fvalue)
-    assert list(fvalue) == [-1.0, 1.0]
+    def indicate(t):
+        ev.indicator(None, t, Held(chain.pack(X, V)), fvalue)
+        return list(fvalue)
 
-    X[-1, 1] = -0.3  # armed: vy and v . a
-    ev.indicator(None, 0.2, Held(chain.pack(X, V)), fvalue)
+    X[-1, 1] = -0.01 * case.length + 1e-6  # not yet 1 % of L down: every slot held
+    assert indicate(0.1) == [-1.0, 1.0, -1.0, -1.0, -1.0, 1.0]
+
+    X[-1, 1] = -0.3  # armed: vy, v . a, vy + |vx| twice; whip end and apex wait for the fall
     ax, ay = chain.tip_acceleration(X, V)
-    assert fvalue[0] == -2.0 and fvalue[1] == pytest.approx(0.5 * ax - 2.0 * ay, rel=1e-14)
+    got = indicate(0.2)
+    assert got[0] == -2.0 and got[1] == pytest.approx(0.5 * ax - 2.0 * ay, rel=1e-14)
+    assert got[2:] == [-1.5, -1.5, -1.0, 1.0]
 
     ts = PolyTS([0.0])
     ev.postevent(ts, [1], 0.25, Held(chain.pack(X, V)), True)
     assert rec.extrema["v_tip"] == pytest.approx((math.hypot(0.5, 2.0), 0.25))
-    V[-1] = (0.0, 0.0)
+    ev.postevent(ts, [2], 0.26, Held(chain.pack(X, V)), True)  # turned to 45 degrees ...
+    ev.postevent(ts, [3], 0.27, Held(chain.pack(X, V)), True)  # ... and back: withdrawn
+    ev.postevent(ts, [2], 0.28, Held(chain.pack(X, V)), True)
+    V[-1] = (-1.0, 0.0)
     ev.postevent(ts, [0], 0.3, Held(chain.pack(X, V)), True)
     assert ev.t_fall == rec.t_fall == 0.3 and ts.max_time == pytest.approx(0.32)
+    assert ev.phases["t_whip_start"] == 0.28
     np.testing.assert_array_equal(ev.state_at_fall[0], X)
-    ev.indicator(None, 0.31, Held(chain.pack(X, V)), fvalue)
-    assert fvalue[1] == 1.0  # the speed event is off after the fall
+
+    V[-1] = (-1.0, 0.4)
+    assert indicate(0.31) == [1.0, 1.0, 1.0, 1.0, -0.6, 0.4]  # speed and start slots off
+    ev.postevent(ts, [4], 0.31, Held(chain.pack(X, V)), True)
+    X[-1, 1] = -0.1
+    ev.postevent(ts, [5], 0.4, Held(chain.pack(X, V)), True)
+    ev.postevent(ts, [5], 0.5, Held(chain.pack(X, V)), True)  # only the first apex counts
+    assert ev.phases == {
+        "t_whip_start": 0.28,
+        "t_whip_end": 0.31,
+        "t_rebound_apex": 0.4,
+        "y_tip_apex": -0.1,
+    }
+    assert indicate(0.41) == [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]  # fired slots held past zero

@@ -74,6 +74,11 @@ def test_mpi_sweep_dataset(tiny):
         )
     for k in ("t_fall", "fall_ratio", "tension_max", "y_tip_min", "v_tip_max"):
         assert np.isfinite(ds[k].values).all(), k
+    # the phases each case reached: the whip, a buckle; not the apex (stopped 0.02 s after the fall)
+    for k in ("t_whip_start", "t_whip_end", "whip_duration", "t_buckling", "buckling_amplitude"):
+        assert np.isfinite(ds[k].values).all(), k
+    assert ((ds.t_whip_start < ds.t_fall) & (ds.t_fall < ds.t_whip_end)).all()
+    assert np.isnan(ds.t_rebound_apex.values).all() and np.isnan(ds.rebound_height.values).all()
     assert ((ds.fall_ratio > 0.8) & (ds.fall_ratio < 1.0)).all()
     assert (ds.steps > 0).all() and (ds.wall_time > 0).all()
     # trajectories on the frame times, NaN after each case stopped (0.02 s after its fall)
