@@ -56,12 +56,12 @@ def run(name: str, rtol: float, t_end: float, out: Path) -> dict:
     res = run_case(case, path)
     if res.status != "ok":
         raise RuntimeError(f"{name} rtol {rtol:g}: {res.status}: {res.reason}")
-    arr = casefile.read_arrays(path, ["time", "elements/tension"])
+    arr = casefile.read_arrays(path, ["t", "elements/tension"])
     return {
         "steps": res.solver["steps"],
         "wall": res.solver["wall_time"],
         "tension_max": casefile.read_summary(path)["metrics"]["tension_max"],
-        "time": arr["time"],
+        "time": arr["t"],
         "N": arr["elements/tension"],
     }
 

@@ -7,10 +7,13 @@ The public API, for scripts and notebooks (the model: docs/model.md)::
     result = chaints.run_case(case, "t2.h5")                  # metrics, status, reason
     study = chaints.load_study("studies/smoke.yaml")
     sweep = chaints.run_study(study)                          # collective over MPI.COMM_WORLD
+    ds = chaints.open_study(sweep.dataset)                    # xarray.Dataset
+    tree = chaints.open_case("t2.h5")                         # xarray.DataTree
 
 ``Case``, ``load_case`` and ``load_study`` need no PETSc; ``run_case`` and
 ``run_study`` import the PETSc layer on first use (start PETSc with options
-first with :func:`chaints.options.init` if you need start-up options).
+first with :func:`chaints.options.init` if you need start-up options), and
+``open_study``, ``open_case`` import xarray on first use.
 """
 
 from __future__ import annotations
@@ -24,8 +27,15 @@ from .case import Case, load_case  # noqa: E402
 from .errors import InputError  # noqa: E402
 from .study import load_study  # noqa: E402
 
-#: names served from the PETSc layer, imported when first used
-_LAZY = {"run_case": ".run", "CaseResult": ".run", "run_study": ".sweep", "SweepResult": ".sweep"}
+#: names served from the PETSc layer and xarray's readers, imported when first used
+_LAZY = {
+    "run_case": ".run",
+    "CaseResult": ".run",
+    "run_study": ".sweep",
+    "SweepResult": ".sweep",
+    "open_study": ".readers",
+    "open_case": ".readers",
+}
 
 __all__ = [
     "Case",
@@ -35,6 +45,8 @@ __all__ = [
     "__version__",
     "load_case",
     "load_study",
+    "open_case",
+    "open_study",
     "run_case",
     "run_study",
 ]

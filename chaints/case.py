@@ -13,11 +13,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .errors import InputError
 from .quantities import MODEL_KEYS
 from .yamlfile import read_yaml
+
+#: a frame at k / fps is written while k / fps <= t_end (1 + FRAME_TOLERANCE) (chaints.recorder)
+FRAME_TOLERANCE = 1e-12
 
 
 class Case(BaseModel):
@@ -121,6 +125,18 @@ class Case(BaseModel):
     def replace(self, **changes: Any) -> Case:
         """This case with ``changes`` applied, validated like a case file (errors: InputError)."""
         return make_case({**self.model_dump(), **changes}, source="Case.replace")
+
+    def frame_times(self) -> np.ndarray:
+        """The frame times k / fps, k = 0, 1, ..., K, of a run that reaches ``t_end``.
+
+        K is the last k with k / fps <= t_end (1 + :data:`FRAME_TOLERANCE`), the
+        recorder's rule, and each time is the same correctly rounded division
+        the recorder does, so equal times of different ``fps`` are bitwise equal.
+        A run stopped early (``stop_after_fall``, a failure) writes a prefix.
+        """
+        bound = self.t_end * (1 + FRAME_TOLERANCE)
+        t = np.arange(math.floor(bound * self.fps) + 2) / self.fps
+        return t[t <= bound]
 
     @property
     def free_fall_time(self) -> float:

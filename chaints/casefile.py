@@ -1,8 +1,19 @@
-"""The HDF5 layout of one case (README, 'Case file layout'): write it atomically, read it back.
+"""The netCDF-4 layout of one case (README, 'Case file layout'): write it atomically, read it back.
+
+A case file is netCDF-4 (HDF5 underneath, written with h5netcdf): the
+dimensions ``t`` (frames), ``node``, ``element`` and ``component`` (x, y)
+are dimension scales with coordinate variables, attached to every array, so
+netCDF-C, h5netcdf and xarray see named dimensions. The metrics, the
+resolved parameters and the per-element values the kernels used are scalar
+variables with ``units`` and ``long_name`` in the groups ``/metrics``,
+``/parameters`` and ``/model``; the solver's statistics are ``/solver``'s
+attributes. The time coordinate is ``t``, not ``time``: CF tools take a
+coordinate named time for a calendar time.
 
 A file is written to a temporary name in the same folder and renamed into
 place after it is closed, so a file under its final name is always
-complete; ``/`` carries ``complete = 1`` as the last thing written.
+complete; ``/`` carries ``complete = 1`` as the last thing written. Layout 1
+files (plain HDF5, scalars as attributes) are still read.
 """
 
 from __future__ import annotations
@@ -13,31 +24,43 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import h5netcdf
 import h5py
 import numpy as np
 
+from . import __version__
 from .atomicfile import atomic_path
+from .provenance import history_line
 from .quantities import METRICS, PARAMETERS
 
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
+CONVENTIONS = "CF-1.10"
+REFERENCES = "Markou et al., Int. J. Non-Linear Mech. (2023), doi:10.1016/j.ijnonlinmec.2022.104257"
 
-#: dataset path -> (units, long_name)
+#: array path -> (units, long_name, dimensions)
 DATASETS = {
-    "time": ("s", "time since release"),
-    "nodes/position": ("m", "node positions (frame, node, [x, y])"),
-    "nodes/velocity": ("m s-1", "node velocities (frame, node, [x, y])"),
-    "tip/position": ("m", "tip P position"),
-    "tip/velocity": ("m s-1", "tip P velocity"),
-    "tip/acceleration": ("m s-2", "tip P acceleration from the model forces"),
-    "support/force": ("N", "force of the chain on the support O"),
-    "energy/kinetic": ("J", "kinetic energy"),
-    "energy/gravity": ("J", "gravitational potential energy"),
-    "energy/axial": ("J", "axial elastic energy"),
-    "energy/bending": ("J", "bending elastic energy"),
-    "energy/dissipated": ("J", "work dissipated by dashpots and drag since release"),
-    "elements/tension": ("N", "axial force of each element (frame, element), tension positive"),
-    "wave/front": ("m", "arc length from the tip to the transverse wave front, from t_whip_start"),
+    "t": ("s", "time since release", ("t",)),
+    "nodes/position": ("m", "node positions", ("t", "node", "component")),
+    "nodes/velocity": ("m s-1", "node velocities", ("t", "node", "component")),
+    "tip/position": ("m", "tip P position", ("t", "component")),
+    "tip/velocity": ("m s-1", "tip P velocity", ("t", "component")),
+    "tip/acceleration": ("m s-2", "tip P acceleration from the model forces", ("t", "component")),
+    "support/force": ("N", "force of the chain on the support O", ("t", "component")),
+    "energy/kinetic": ("J", "kinetic energy", ("t",)),
+    "energy/gravity": ("J", "gravitational potential energy", ("t",)),
+    "energy/axial": ("J", "axial elastic energy", ("t",)),
+    "energy/bending": ("J", "bending elastic energy", ("t",)),
+    "energy/dissipated": ("J", "work dissipated by dashpots and drag since release", ("t",)),
+    "elements/tension": ("N", "axial force of each element, tension positive", ("t", "element")),
+    "wave/front": ("m", "arc length from the tip to the transverse wave front", ("t",)),
 }
+#: the coordinate variables of the index dimensions -> long_name
+INDEX_COORDS = {
+    "node": "node index: 0 the support O, NE the tip P",
+    "element": "element index: element e joins nodes e and e + 1",
+}
+_STRING = h5py.string_dtype()
+_LAYOUT_1 = {"t": "time"}  # array paths that layout 1 named differently
 
 
 def encode_attr(value: Any) -> Any:
@@ -64,36 +87,80 @@ def write(
     effective: Mapping[str, Any] | None = None,
     notes: list[str] | None = None,
 ) -> Path:
-    """Write one case file; ``arrays`` maps dataset names of the layout to arrays.
+    """Write one case file; ``arrays`` maps array paths of :data:`DATASETS` to arrays.
 
-    ``params`` (the case as given) go to ``/``'s attributes, ``effective`` (the
-    per-element values the kernels used, ``Case.model_params()``) to ``/model``'s;
-    ``notes`` (what the run did not reach) to ``/metrics``' attribute ``notes``.
+    ``params`` (the case as given) go to ``/parameters``, ``effective`` (the
+    per-element values the kernels used, ``Case.model_params()``) to
+    ``/model``, ``metrics`` to ``/metrics`` with ``notes`` (what the run did
+    not reach) as its attribute; ``extra_attrs`` to the root's attributes.
     """
     path = Path(path)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
-        h5.attrs["layout_version"] = LAYOUT_VERSION
-        for key, value in {**params, **(extra_attrs or {})}.items():
-            h5.attrs[key] = encode_attr(value)
-        h5.attrs["status"] = status
-        h5.attrs["reason"] = reason
-        for name, data in arrays.items():
-            ds = h5.create_dataset(
-                name,
-                data=np.asarray(data, dtype=float),
-                compression="gzip" if np.size(data) > 4096 else None,
-            )
-            ds.attrs["units"], ds.attrs["long_name"] = DATASETS[name]
+    with atomic_path(path) as tmp, h5netcdf.File(tmp, "w") as nc:
+        nc.attrs.update(
+            {
+                "Conventions": CONVENTIONS,
+                "title": _title(params),
+                "history": history_line(),
+                "source": f"chaints {__version__}",
+                "references": REFERENCES,
+                "layout_version": LAYOUT_VERSION,
+                **{k: encode_attr(v) for k, v in (extra_attrs or {}).items()},
+                "status": status,
+                "reason": reason,
+            }
+        )
+        if arrays:
+            _write_arrays(nc, arrays, int(params["n_elements"]))
+        _write_scalars(nc, "parameters", params, PARAMETERS)
         if effective:
-            h5.create_group("model").attrs.update({k: encode_attr(v) for k, v in effective.items()})
-        h5.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
-        mg = h5.create_group("metrics")
-        for name, value in metrics.items():
-            mg.attrs[name] = float(value)
-        mg.attrs["units"] = json.dumps({k: METRICS[k][0] for k in metrics})
+            _write_scalars(nc, "model", effective, PARAMETERS)
+        mg = _write_scalars(nc, "metrics", {k: float(v) for k, v in metrics.items()}, METRICS)
         mg.attrs["notes"] = "\n".join(notes or [])
-        h5.attrs["complete"] = 1
+        nc.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
+        nc.attrs["complete"] = 1
     return path
+
+
+def _title(params: Mapping[str, Any]) -> str:
+    keys = ("opening", "n", "n_elements")
+    return "chaints case: " + ", ".join(f"{k} = {params[k]:g}" for k in keys if k in params)
+
+
+def _write_arrays(nc: h5netcdf.File, arrays: Mapping[str, np.ndarray], ne: int) -> None:
+    frames = len(arrays["t"])
+    nc.dimensions.update({"t": frames, "node": ne + 1, "element": ne, "component": 2})
+    for dim, long_name in INDEX_COORDS.items():
+        v = nc.create_variable(dim, (dim,), "i4", data=np.arange(nc.dimensions[dim].size))
+        v.attrs.update({"long_name": long_name, "units": "1"})
+    v = nc.create_variable(
+        "component", ("component",), _STRING, data=np.array(["x", "y"], dtype=object)
+    )
+    v.attrs["long_name"] = "vector component: x horizontal, y up"
+    for name, data in arrays.items():
+        units, long_name, dims = DATASETS[name]
+        data = np.asarray(data, dtype=float)
+        v = nc.create_variable(
+            name, dims, float, data=data, compression="gzip" if data.size > 4096 else None
+        )
+        v.attrs.update({"units": units, "long_name": long_name})
+
+
+def _write_scalars(
+    nc: h5netcdf.File, group: str, values: Mapping[str, Any], table: Mapping[str, tuple[str, str]]
+) -> h5netcdf.Group:
+    """0-d variables, each with units and long_name; strings (and None as "none") as text."""
+    g = nc.create_group(group)
+    for key, value in values.items():
+        value = encode_attr(value)
+        if isinstance(value, str):
+            v = g.create_variable(key, (), _STRING, data=np.array(value, dtype=object))
+        else:
+            v = g.create_variable(key, (), np.asarray(value).dtype, data=value)
+        units, long_name = table.get(key, ("", key))
+        if units:
+            v.attrs["units"] = units
+        v.attrs["long_name"] = long_name
+    return g
 
 
 def complete_summary(path: str | Path) -> dict[str, Any] | None:
@@ -106,16 +173,15 @@ def complete_summary(path: str | Path) -> dict[str, Any] | None:
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:
-    """Parameters, status, reason, metrics and solver statistics; no trajectories."""
+    """Parameters, status, reason, metrics, solver statistics, notes; no trajectories."""
     with h5py.File(path, "r") as h5:
-        attrs = {k: _plain(v) for k, v in h5.attrs.items()}
-        metrics = {
-            k: float(v) for k, v in h5["metrics"].attrs.items() if k not in ("units", "notes")
-        }
+        attrs = {k: _plain(v) for k, v in h5.attrs.items() if not k.startswith("_")}
+        metrics = {k: float(v) for k, v in _scalars(h5["metrics"]).items()}
+        params = _scalars(h5["parameters"]) if "parameters" in h5 else attrs  # layout 1
         notes = _plain(h5["metrics"].attrs.get("notes", ""))
         solver = {k: _plain(v) for k, v in h5["solver"].attrs.items()}
     return {
-        "params": {k: attrs[k] for k in PARAMETERS if k in attrs},
+        "params": {k: params[k] for k in PARAMETERS if k in params},
         "status": attrs.get("status", "unknown"),
         "reason": attrs.get("reason", ""),
         "metrics": metrics,
@@ -126,14 +192,26 @@ def read_summary(path: str | Path) -> dict[str, Any]:
 
 
 def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Datasets of the layout by name (all when ``names`` is None); names absent from the
+    """Arrays of the layout by path (all when ``names`` is None); paths absent from the
     file (a failed case has no trajectories) are left out."""
     with h5py.File(path, "r") as h5:
-        return {n: h5[n][()] for n in (names or DATASETS) if n in h5}
+        found = {n: _LAYOUT_1.get(n, n) if n not in h5 else n for n in (names or DATASETS)}
+        return {n: h5[p][()] for n, p in found.items() if p in h5}
+
+
+def _scalars(group: h5py.Group) -> dict[str, Any]:
+    """A group's scalar variables (layout 2) and attributes (layout 1) by name."""
+    out = {k: _plain(v) for k, v in group.attrs.items() if k not in ("units", "notes")}
+    out.update(
+        {k: _plain(v[()]) for k, v in group.items() if isinstance(v, h5py.Dataset) and v.ndim == 0}
+    )
+    return out
 
 
 def _plain(value: Any) -> Any:
     """The inverse of :func:`encode_attr` for scalars (JSON strings stay strings)."""
+    if isinstance(value, np.ndarray) and value.size == 1:  # netCDF attributes are vectors
+        value = value.reshape(())[()]
     if isinstance(value, bytes):
         value = value.decode()
     if isinstance(value, np.generic):

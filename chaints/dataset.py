@@ -1,18 +1,28 @@
-"""Case files of a study -> one xarray Dataset with CF attributes, written atomically; merge.
+"""Case files of a study -> one CF-1.10 / ACDD-1.3 netCDF dataset, written atomically; merge.
 
-The dataset ``<output>/<study name>.nc`` (netCDF4):
+The dataset ``<output>/<study name>.nc`` (netCDF-4):
 
 * one dimension per swept key, named after it, with the swept values as
   coordinate (``combine: product``); or one dimension ``case`` with every
   swept key as a coordinate on it (``combine: zip``);
+* ``t``, the study's frame times (:func:`frame_grid`): every case's
+  ``k / fps`` up to its ``t_end``, exact. Named ``t`` as in the case files,
+  not ``time``: CF tools take a coordinate named ``time`` for a calendar
+  time ("<units> since <date>"), and this is seconds since release;
+* every other resolved parameter as a coordinate with ``units`` (but text
+  keys) and ``long_name``: scalar (0-d) when the cases share it, so that
+  datasets of two studies combine (:func:`chaints.readers.open_study`), on
+  the sweep's dimensions when it follows a swept key (``k_contact`` defaults
+  to ``k_c``). A null value (``stop_after_fall``, ``max_wall``,
+  ``reference_elements`` not set) is NaN, the ``petsc`` mapping its JSON text;
 * every metric of :data:`chaints.quantities.METRICS` (float, NaN when absent),
   ``status`` ("ok", "failed" or "missing": no valid case file) and ``reason``,
-  the solver statistics and ``case_file`` (the case's HDF5 file name);
-* ``tip_y(..., time)`` and ``support_tension(..., time)`` on the union of
-  the frame times, NaN after a case ends;
-* the resolved parameters that are not swept as global attributes named
-  after the key, and ``Conventions``, ``title``, ``history``, versions and
-  ``study`` (the study file's text).
+  the solver statistics (``t_reached`` among them) and ``case_file``;
+* ``tip_y(..., t)`` and ``support_tension(..., t)``, NaN where a case wrote
+  no frame (:data:`PADDING`);
+* ``Conventions``, ``title``, the ACDD attributes (:func:`metadata`),
+  ``history``, ``source``, ``references``, versions and ``study`` (the study
+  file's text).
 
 Only one case's trajectories are in memory at a time: the summary variables
 go through xarray, then the time series are appended case by case with
@@ -21,11 +31,13 @@ netCDF4 into the temporary file, which is renamed into place at the end.
 
 from __future__ import annotations
 
+import getpass
 import json
 import math
 from collections.abc import Iterator
+from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import netCDF4
 import numpy as np
@@ -33,7 +45,7 @@ import xarray as xr
 
 from . import __version__, casefile
 from .atomicfile import atomic_path
-from .ledger import SERIES as LEDGER_SERIES
+from .case import Case
 from .ledger import Entry
 from .quantities import METRICS, PARAMETERS, SOLVER_STATS
 from .store import Results, adopt_flat_layout, case_path, read_study
@@ -52,7 +64,21 @@ SERIES: dict[str, tuple[str, str]] = {
     "tip_y": ("m", "vertical position of the tip P"),
     "support_tension": ("N", "tension at the fixed end |F_O|"),
 }
-TIME_DECIMALS = 12  # frame times of different cases are matched after rounding
+#: what the NaN of the time series mean (their ``comment``, and the dataset's)
+PADDING = (
+    "tip_y and support_tension are NaN at the frame times a case did not write: after its "
+    "t_reached (a run that stopped stop_after_fall after t_fall, or failed), between its "
+    "frames where another case has a higher fps, and everywhere for status 'missing'"
+)
+#: (units, long_name) of the case key that PARAMETERS leaves out
+PETSC_OPTIONS = ("", "PETSc options of the case (JSON mapping)")
+#: case keys that may be null in a resolved case (``resolved()`` fills k_contact in)
+NULLABLE = tuple(
+    k
+    for k, f in Case.model_fields.items()
+    if type(None) in get_args(f.annotation) and k != "k_contact"
+)
+KEYWORDS = "falling chain, folded chain, whip, discrete chain model, parameter study, PETSc"
 
 
 def dataset_path(study: Study) -> Path:
@@ -76,24 +102,36 @@ def build(
     out = Path(path) if path is not None else dataset_path(study)
     results = Results(study)
     found = {sc.index: results.lookup(sc) for sc in study.cases}
-    times = _frame_times(study, results, found)
+    times = frame_grid(study)
     ds = _summary_dataset(study, found, times, history, petsc_options)
     with atomic_path(out) as tmp:
+        # CF 2.5.1: no _FillValue on coordinates (xarray gives float variables one)
         encoding = {k: {"_FillValue": None} for k in ds.coords}
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
-        _append_series(tmp, study, results, found, times)
+        coordinates = " ".join(str(k) for k in ds.coords if k not in ds.dims)
+        _append_series(tmp, study, results, found, times, coordinates)
     return out
+
+
+def frame_grid(study: Study) -> np.ndarray:
+    """The dataset's ``t``: the union of every case's :meth:`chaints.case.Case.frame_times`.
+
+    From the study alone (``fps`` and ``t_end``), so it is the full grid
+    whatever ran; equal times of different ``fps`` are bitwise equal, so the
+    union needs no rounding.
+    """
+    grids = {(sc.case.fps, sc.case.t_end): sc.case for sc in study.cases}
+    return np.unique(np.concatenate([c.frame_times() for c in grids.values()]))
 
 
 def _position(study: Study, sc: StudyCase) -> tuple[int, ...]:
     return sc.sweep_index if study.combine == "product" else (sc.index,)
 
 
-def _file_series(study: Study, sc: StudyCase, fields: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """``fields`` (of time, tip_y, support_tension) of one case file."""
-    names = {"time": "time", "tip_y": "tip/position", "support_tension": "support/force"}
-    a = casefile.read_arrays(case_path(study, sc), [names[f] for f in fields])
-    out = {"time": a.get("time", np.zeros(0))}
+def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
+    """The ledger's series (time, tip_y, support_tension) of one case, from its file."""
+    a = casefile.read_arrays(case_path(study, sc), ["t", "tip/position", "support/force"])
+    out = {"time": a.get("t", np.zeros(0))}
     if "tip/position" in a:
         out["tip_y"] = a["tip/position"][:, 1]
     if "support/force" in a:
@@ -102,31 +140,18 @@ def _file_series(study: Study, sc: StudyCase, fields: tuple[str, ...]) -> dict[s
 
 
 def _series(
-    study: Study, results: Results, found: dict, fields: tuple[str, ...] = LEDGER_SERIES
+    study: Study, results: Results, found: dict
 ) -> Iterator[tuple[StudyCase, dict[str, np.ndarray]]]:
-    """(study case, its ``fields``) of every done case: from case files, then the ledger."""
+    """(study case, its series) of every done case: from case files, then the ledger."""
     by_entry: dict[Entry, StudyCase] = {}
     for sc in study.cases:
         entry, summary = found[sc.index]
         if entry is not None:
             by_entry[entry] = sc
         elif summary is not None:
-            yield sc, _file_series(study, sc, fields)
-    for entry, data in results.ledger.series(list(by_entry), fields):
+            yield sc, _file_series(study, sc)
+    for entry, data in results.ledger.series(list(by_entry)):
         yield by_entry[entry], data
-
-
-def _frame_times(study: Study, results: Results, found: dict) -> np.ndarray:
-    """The union of every done case's frame times (rounded to match across cases)."""
-    times = np.zeros(0)
-    pending: list[np.ndarray] = []
-    for _, data in _series(study, results, found, ("time",)):  # the grid only: time is enough
-        if data["time"].size:
-            pending.append(np.round(data["time"], TIME_DECIMALS))
-        if len(pending) >= 256:
-            times = np.union1d(times, np.concatenate(pending))
-            pending = []
-    return np.union1d(times, np.concatenate(pending)) if pending else times
 
 
 def _summary_dataset(
@@ -151,23 +176,41 @@ def _summary_dataset(
         status[at], reason[at] = s["status"], s["reason"]
         for k in METRICS:
             data[k][at] = s["metrics"].get(k, math.nan)
-        for k in SOLVER_STATS:
+        for k in SOLVER_STATS:  # absent from older records and case files: NaN
             v = s["solver"].get(k)
             data[k][at] = float(v) if isinstance(v, (int, float)) else math.nan
 
     coords: dict[str, Any] = {}
     for key, values in study.sweep.items():
-        units, long_name = PARAMETERS[key]
         dim = key if study.combine == "product" else "case"
         arr = np.array(values, dtype=object if isinstance(values[0], str) else None)
-        coords[key] = xr.Variable(dim, arr, {"units": units, "long_name": long_name})
+        coords[key] = xr.Variable(dim, arr, parameter_attrs(key))
     if study.combine == "zip":
         coords["case"] = xr.Variable(
             "case", np.arange(len(cases)), {"long_name": "case number in the study"}
         )
-    coords["time"] = xr.Variable(
-        "time", times, {"units": "s", "long_name": "time since release", "axis": "T"}
+    coords["t"] = xr.Variable(
+        "t",
+        times,
+        {
+            "units": "s",
+            "long_name": "time since release",
+            "comment": "k / fps up to t_end of every case, the union over the study",
+        },
     )
+    # the other resolved parameters: scalar when constant, else over the sweep's dimensions
+    resolved = [sc.case.resolved() for sc in cases]
+    for key in resolved[0]:
+        if key in study.sweep:
+            continue
+        vals = [r[key] for r in resolved]
+        if all(v == vals[0] for v in vals):
+            coords[key] = xr.Variable((), _parameter_value(vals[0]), parameter_attrs(key))
+        else:  # follows a swept key (k_contact defaults to k_c)
+            arr = np.empty(shape, dtype=object)
+            for sc, v in zip(cases, vals, strict=True):
+                arr[_position(study, sc)] = _parameter_value(v)
+            coords[key] = xr.Variable(dims, np.array(arr.tolist()), parameter_attrs(key))
 
     vars_: dict[str, Any] = {}
     for k, (units, long_name) in METRICS.items():
@@ -177,37 +220,67 @@ def _summary_dataset(
     for k, (units, long_name) in SOLVER_STATS.items():
         vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
     vars_["case_file"] = xr.Variable(
-        dims, files, {"long_name": "case file (HDF5), relative to the output folder"}
+        dims, files, {"long_name": "case file (netCDF-4), relative to the output folder"}
     )
 
-    # resolved parameters that are not swept: global attributes when constant
     attrs: dict[str, Any] = {
-        "Conventions": "CF-1.10",
+        "Conventions": "CF-1.10, ACDD-1.3",
         "title": study.title,
+        **metadata(study),
+        "date_created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "history": history,
         "source": f"chaints {__version__}",
         "references": "Markou et al., Int. J. Non-Linear Mech. (2023), "
         "doi:10.1016/j.ijnonlinmec.2022.104257",
+        "comment": PADDING,
         **_versions(s for _, s in found.values()),
         "study_name": study.name,
         "combine": study.combine,
         "petsc_options": json.dumps(list(petsc_options or [])),
         "study": study.text,
     }
-    resolved = [sc.case.resolved() for sc in cases]
-    for key in resolved[0]:
-        if key in study.sweep:
-            continue
-        vals = [r[key] for r in resolved]
-        if all(v == vals[0] for v in vals):
-            attrs[key] = casefile.encode_attr(vals[0])
-        else:  # follows a swept key (k_contact defaults to k_c): a variable
-            arr = grid(np.nan, float)
-            for sc, v in zip(cases, vals, strict=True):
-                arr[_position(study, sc)] = math.nan if v is None else v
-            units, long_name = PARAMETERS.get(key, ("", key))
-            vars_[key] = xr.Variable(dims, arr, {"units": units, "long_name": long_name})
     return xr.Dataset(vars_, coords=coords, attrs=attrs)
+
+
+def parameter_attrs(key: str) -> dict[str, str]:
+    """``long_name``, ``units`` (text keys have none) and, for a key that may be null,
+    a ``comment`` that NaN means null."""
+    units, long_name = PETSC_OPTIONS if key == "petsc" else PARAMETERS[key]
+    attrs = {"units": units, "long_name": long_name} if units else {"long_name": long_name}
+    if key in NULLABLE:
+        attrs["comment"] = "NaN: not set (null in the case)"
+    return attrs
+
+
+def _parameter_value(value: Any) -> Any:
+    """A resolved case value as a netCDF value: None -> NaN, the petsc mapping -> JSON."""
+    if value is None:
+        return math.nan
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def metadata(study: Study) -> dict[str, str]:
+    """ACDD attributes: the study's ``metadata:`` over defaults for ``summary``,
+    ``keywords``, ``license`` (not specified) and ``creator_name`` (the login name)."""
+    swept = (" x " if study.combine == "product" else ", ").join(study.sweep)
+    try:
+        login = getpass.getuser()
+    except (KeyError, OSError):  # no user name in the environment nor the password database
+        login = "unknown"
+    defaults = {
+        "summary": (
+            "Phase metrics (fall time, whip, rebound, buckling, support force, wave speed), "
+            "tip height and support tension against time of the free-falling U-folded chain "
+            f"(discrete bead model of Markou et al. 2023): {len(study.cases)} cases over "
+            f"{swept}, simulated with chaints on PETSc TS"
+        ),
+        "keywords": KEYWORDS,
+        "license": "not specified (the study file's metadata: license: sets it)",
+        "creator_name": login,
+    }
+    return {**defaults, **study.metadata}
 
 
 def _versions(summaries) -> dict[str, str]:
@@ -221,31 +294,39 @@ def _versions(summaries) -> dict[str, str]:
 
 
 def _append_series(
-    tmp: Path, study: Study, results: Results, found: dict, times: np.ndarray
+    tmp: Path,
+    study: Study,
+    results: Results,
+    found: dict,
+    times: np.ndarray,
+    coordinates: str,
 ) -> None:
-    """Add ``tip_y`` and ``support_tension``, streamed from the ledger and the case files."""
+    """Add ``tip_y`` and ``support_tension``, streamed from the ledger and the case files.
+
+    Each case's frames go to the grid times they equal exactly (:func:`frame_grid`).
+    """
     with netCDF4.Dataset(tmp, "a") as nc:
-        dims = (*study.dims, "time")
-        chunks = [1] * len(study.dims) + [max(1, len(times))]
+        dims = (*study.dims, "t")
+        chunks = [1] * len(study.dims) + [len(times)]
         var = {}
         for name, (units, long_name) in SERIES.items():
             v = nc.createVariable(
-                name,
-                "f8",
-                dims,
-                fill_value=np.nan,
-                zlib=True,
-                complevel=4,
-                chunksizes=chunks if len(times) else None,
+                name, "f8", dims, fill_value=np.nan, zlib=True, complevel=4, chunksizes=chunks
             )
-            v.units, v.long_name = units, long_name
+            v.units, v.long_name, v.comment = units, long_name, PADDING
+            if coordinates:  # the scalar parameters apply to the series too (CF 5.7)
+                v.coordinates = coordinates
             var[name] = v
-        if not len(times):
-            return
         for sc, data in _series(study, results, found):
-            if not data["time"].size:
+            t = data["time"]
+            if not t.size:
                 continue
-            pos = np.searchsorted(times, np.round(data["time"], TIME_DECIMALS))
+            pos = np.searchsorted(times, t)
+            if pos[-1] >= len(times) or not np.array_equal(times[pos], t):
+                raise ValueError(
+                    f"{case_path(study, sc)}: frame times are not k / fps up to t_end "
+                    f"(fps {sc.case.fps!r}, t_end {sc.case.t_end!r})"
+                )
             at = _position(study, sc)
             for name in SERIES:
                 if name in data:

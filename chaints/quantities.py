@@ -99,4 +99,5 @@ SOLVER_STATS: dict[str, tuple[str, str]] = {
     "function_evals": ("1", "IFunction evaluations"),
     "jacobian_evals": ("1", "IJacobian evaluations"),
     "wall_time": ("s", "wall time of the case"),
+    "t_reached": ("s", "time the integration reached"),
 }

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from .case import FRAME_TOLERANCE
+
 _GAUSS3 = (np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)]), np.array([5.0, 8.0, 5.0]) / 9.0)
 
 #: names of :meth:`Recorder.observe`'s values, in the order ``observe(u)`` returns them
@@ -87,7 +89,7 @@ class Recorder:
         w0 = self.work_total
         while True:
             tf = self._next_frame / self.fps
-            if tf > t * (1 + 1e-12):
+            if tf > t * (1 + FRAME_TOLERANCE):
                 break
             uf = u if tf >= t else self._interpolate(ts, tf).copy()
             self._frame(tf, uf, w0 + self._work(ts, t0, min(tf, t)))

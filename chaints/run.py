@@ -67,7 +67,7 @@ def run_case(
         energy = metrics.frame_energies(case, traj)
         values = metrics.compute(case, traj, energy)
         arrays = {
-            "time": traj.time,
+            "t": traj.time,
             "nodes/position": traj.position,
             "nodes/velocity": traj.velocity,
             "tip/position": traj.position[:, -1],
@@ -105,7 +105,7 @@ def run_case(
     if arrays:
         force = arrays["support/force"]
         series = {
-            "time": arrays["time"],
+            "time": arrays["t"],
             "tip_y": arrays["tip/position"][:, 1],
             "support_tension": np.hypot(force[:, 0], force[:, 1]),
         }

@@ -10,6 +10,7 @@ A study file (YAML) is a mapping::
       k_d: {start: 1e5, stop: 1e7, num: 5, log: true}        # geomspace
     combine: product                     # (default) or zip
     output: n_sweep                      # folder (default: next to the study, named after it)
+    metadata: {license: CC-BY-4.0}       # ACDD attributes of the dataset (optional, text)
 
 Relative paths (``base`` as a file, ``output``) are taken from the study
 file's folder. Everything is validated before anything runs: every error is
@@ -39,7 +40,35 @@ from .case import Case, make_case
 from .errors import InputError
 from .yamlfile import read_yaml
 
-STUDY_KEYS = ("title", "base", "sweep", "combine", "output")
+STUDY_KEYS = ("title", "base", "sweep", "combine", "output", "metadata")
+#: ACDD 1.3 global attributes a study may give its dataset (``metadata:``); the dataset
+#: sets title, history, source, references, comment and date_created itself
+METADATA_KEYS = (
+    "summary",
+    "keywords",
+    "keywords_vocabulary",
+    "license",
+    "acknowledgment",
+    "creator_name",
+    "creator_email",
+    "creator_url",
+    "creator_type",
+    "creator_institution",
+    "institution",
+    "project",
+    "program",
+    "contributor_name",
+    "contributor_role",
+    "publisher_name",
+    "publisher_email",
+    "publisher_url",
+    "publisher_type",
+    "publisher_institution",
+    "id",
+    "naming_authority",
+    "product_version",
+    "processing_level",
+)
 COMBINE = ("product", "zip")
 RANGE_KEYS = ("start", "stop", "num", "log")
 NOT_SWEEPABLE = ("petsc",)
@@ -125,6 +154,7 @@ class Study:
     text: str = ""  # the study file's text
     source: str = "study"
     cases: list[StudyCase] = field(default_factory=list)
+    metadata: dict[str, str] = field(default_factory=dict)  # ACDD attributes given
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -145,6 +175,7 @@ class Study:
             "base": self.base,
             "sweep": [[k, v] for k, v in self.sweep.items()],  # a list: keeps the order
             "combine": self.combine,
+            "metadata": self.metadata,
         }
 
     def definition_json(self) -> str:
@@ -353,6 +384,8 @@ def make_study(
                 + ", ".join(f"{k}: {n}" for k, n in lengths.items())
             )
 
+    metadata = _metadata(src, data.get("metadata"))
+
     out = output if output is not None else data.get("output", name)
     if not isinstance(out, (str, Path)) or not str(out):
         raise InputError(f"{src}: output: value {out!r} is not allowed: must be a folder path")
@@ -367,9 +400,32 @@ def make_study(
         output=out,
         text=text,
         source=src,
+        metadata=metadata,
     )
     _expand(study, raw)
     return study
+
+
+def _metadata(src: str, spec: Any) -> dict[str, str]:
+    """The study's ``metadata:``: ACDD attribute names of :data:`METADATA_KEYS` to text."""
+    if spec is None:
+        return {}
+    if not isinstance(spec, Mapping):
+        raise InputError(
+            f"{src}: metadata: value {spec!r} is not allowed: must be a mapping of "
+            "ACDD attributes to text, e.g. metadata: {license: CC-BY-4.0}"
+        )
+    for key, value in spec.items():
+        if key not in METADATA_KEYS:
+            raise InputError(
+                f"{src}: metadata: unknown key '{key}' (value {value!r}); allowed: "
+                + ", ".join(METADATA_KEYS)
+            )
+        if not isinstance(value, str) or not value.strip():
+            raise InputError(
+                f"{src}: metadata.{key}: value {value!r} is not allowed: must be non-empty text"
+            )
+    return dict(spec)
 
 
 def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
@@ -429,6 +485,7 @@ def from_definition(
         output=Path(output),
         text=text,
         source=source,
+        metadata=dict(defn.get("metadata", {})),  # absent from the definitions of 0.1.0
     )
     sweep = defn["sweep"]
     pairs = sweep.items() if isinstance(sweep, Mapping) else sweep

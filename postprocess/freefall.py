@@ -107,19 +107,19 @@ def dataset_figure(ds, *, source="dataset", select=None, **_) -> Figure:
 
     ds = io.select(ds, select, source)
     tip = io.require_var(ds, "tip_y", source)
-    if "time" not in tip.dims:
-        raise InputError(f"{source}: variable 'tip_y' has no 'time' dimension")
-    L = io.attr_float(ds, "length")
-    g = io.attr_float(ds, "g")
+    if "t" not in tip.dims:
+        raise InputError(f"{source}: variable 'tip_y' has no 't' dimension")
+    L = io.param_float(ds, "length")
+    g = io.param_float(ds, "g")
     if L is None or g is None:
         raise InputError(
-            f"{source}: dataset has no global attributes 'length' and 'g' "
+            f"{source}: dataset has no scalar parameters 'length' and 'g' "
             f"(needed to normalise; sweeps over length or g are not supported here)"
         )
     t_ff = math.sqrt(2 * L / g)
     dims = io.swept_dims(tip)
     stacked = tip.stack(_case=dims) if dims else tip.expand_dims(_case=[0])
-    t = np.asarray(ds["time"].values, dtype=float)
+    t = np.asarray(ds["t"].values, dtype=float)
     with style.figure_style():
         fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
         n = stacked.sizes["_case"]

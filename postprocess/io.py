@@ -1,4 +1,4 @@
-"""Load case files (HDF5, chaints.casefile layout) and sweep datasets (netCDF) for plotting.
+"""Load case files (chaints.casefile layout) and sweep datasets (netCDF) for plotting.
 
 Every failure a user can cause (missing file, a file of the wrong kind, a
 dataset without the variable or dimension a figure needs) is raised as
@@ -24,7 +24,7 @@ from chaints.quantities import METRICS, PARAMETERS
 
 #: case-file datasets the figures use
 _CASE_ARRAYS = (
-    "time",
+    "t",
     "nodes/position",
     "nodes/velocity",
     "tip/position",
@@ -64,7 +64,8 @@ class CaseData:
 
     @property
     def time(self) -> np.ndarray:
-        return self["time"]
+        """The frame times (the array ``t``)."""
+        return self["t"]
 
     def param(self, key: str) -> float:
         try:
@@ -113,7 +114,7 @@ def kind_of(path: str | Path) -> str:
     _check_exists(path)
     try:
         with h5py.File(path, "r") as h5:
-            if "nodes" in h5 and "metrics" in h5:
+            if "metrics" in h5:  # a group of every case file, failed ones too
                 return "case"
             if "_NCProperties" in h5.attrs or path.suffix == ".nc":
                 return "dataset"
@@ -122,8 +123,7 @@ def kind_of(path: str | Path) -> str:
             return "dataset"
         raise InputError(f"{path}: not an HDF5 case file nor a netCDF sweep dataset") from None
     raise InputError(
-        f"{path}: HDF5 file is neither a chaints case file (no /nodes, /metrics) "
-        f"nor a netCDF sweep dataset"
+        f"{path}: HDF5 file is neither a chaints case file (no /metrics) nor a netCDF sweep dataset"
     )
 
 
@@ -137,15 +137,14 @@ def load_case(path: str | Path) -> CaseData:
         arrays = casefile.read_arrays(path, list(_CASE_ARRAYS))
     except (OSError, KeyError) as err:
         raise InputError(f"{path}: cannot read case file: {err}") from None
-    if "time" not in arrays or "nodes/position" not in arrays:
-        raise InputError(f"{path}: case file has no /time or /nodes/position")
+    if "t" not in arrays or "nodes/position" not in arrays:
+        raise InputError(f"{path}: case file has no /t or /nodes/position")
     if int(summary["attrs"].get("complete", 0)) != 1:
         raise InputError(f"{path}: case file is incomplete (still being written or interrupted)")
-    params = dict(summary["attrs"])
     return CaseData(
         path=path,
         arrays=arrays,
-        params=params,
+        params=summary["params"],
         metrics=summary["metrics"],
         status=str(summary["status"]),
         reason=str(summary["reason"]),
@@ -260,8 +259,8 @@ def require_var(ds, name: str, path: str | Path = "dataset"):
 
 
 def swept_dims(da) -> list[str]:
-    """The swept dimensions of a metric variable (every dimension but 'time')."""
-    return [str(d) for d in da.dims if d != "time"]
+    """The swept dimensions of a metric variable (every dimension but 't')."""
+    return [str(d) for d in da.dims if d != "t"]
 
 
 def select(ds, selections: dict[str, str] | None, path: str | Path = "dataset"):
@@ -281,13 +280,12 @@ def select(ds, selections: dict[str, str] | None, path: str | Path = "dataset"):
     return ds
 
 
-def attr_float(ds, key: str, default: float | None = None) -> float | None:
-    """A global attribute (a non-swept case key) as a float, or ``default``."""
-    value = ds.attrs.get(key, default)
-    try:
-        return float(value) if value is not None else default
-    except (TypeError, ValueError):
-        return default
+def param_float(ds, key: str) -> float | None:
+    """A parameter the cases share (a scalar coordinate) as a float; None when it is
+    swept, varies with a swept key, is absent or is not a number."""
+    if key not in ds.coords or ds[key].ndim or ds[key].dtype.kind not in "fiu":
+        return None
+    return float(ds[key])
 
 
 #: short axis texts for the keys and metrics most often plotted (long_name otherwise)

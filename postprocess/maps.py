@@ -202,7 +202,7 @@ def plot_map(ds, output: str | Path, **options) -> Path:
 def _zip_lines(ds, da, source, metric, x_key) -> Figure:
     import matplotlib.pyplot as plt
 
-    keys = [str(c) for c in ds.coords if c not in ("case", "time") and ds[c].dims == ("case",)]
+    keys = [str(c) for c in ds.coords if c != "case" and ds[c].dims == ("case",)]
     x_key = x_key or (keys[0] if keys else "case")
     if x_key not in ds.coords:
         raise InputError(
@@ -224,7 +224,7 @@ def continuum_applies(ds, metric: str) -> bool:
     if metric != "fall_ratio":
         return False
     for key in ("k_d", "c_d", "gap", "c_air"):
-        v = io.attr_float(ds, key)
+        v = io.param_float(ds, key)
         if v is None or v != 0.0:
             return False
     return True

@@ -1,10 +1,13 @@
-"""Helpers shared by the sweep tests: run the CLI (optionally under mpiexec) on tiny studies."""
+"""Helpers shared by the sweep tests: run the CLI (optionally under mpiexec) on tiny studies,
+check a dataset with IOOS compliance-checker (a test extra: imported, never skipped)."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -47,3 +50,22 @@ def assert_same_metrics(a, b, names) -> None:
         x, y = np.asarray(a[k].values), np.asarray(b[k].values)
         assert x.shape == y.shape, k
         assert np.array_equal(x, y, equal_nan=True), (k, x, y)
+
+
+def assert_cf_clean(path, tmp_path) -> None:
+    """compliance-checker's CF 1.10 checks (strict) all pass on ``path`` with no message at
+    any priority: what the command prints as 'All tests passed!'."""
+    from compliance_checker.runner import CheckSuite, ComplianceChecker  # slow: when used
+
+    with warnings.catch_warnings():  # loading every checker warns that the SOS ones are deprecated
+        warnings.simplefilter("ignore", DeprecationWarning)
+        CheckSuite.load_all_available_checkers()
+    out = tmp_path / "cf.json"
+    passed, errors = ComplianceChecker.run_checker(
+        str(path), ["cf:1.10"], 0, "strict", output_filename=str(out), output_format="json"
+    )
+    r = json.loads(out.read_text())["cf:1.10"]
+    assert passed and not errors, r
+    assert r["scored_points"] == r["possible_points"] > 0
+    assert (r["high_count"], r["medium_count"], r["low_count"]) == (0, 0, 0)
+    assert [x for x in r["all_priorities"] if x["msgs"]] == []

@@ -84,7 +84,7 @@ class Motion:
         self.L, self.g, self.M, self.d_o = case.length, case.g, case.mass, case.opening
         self.t_ff = case.free_fall_time
         self.T = fall_ratio(case) * self.t_ff
-        self.time = np.arange(int(math.floor(case.t_end * case.fps + 1e-9)) + 1) / case.fps
+        self.time = case.frame_times()
         self.whip = whip
         self.peak = math.sqrt(1.09) * (0.5 + tension_peak(case))  # |F_O| / (M g) at T
         self.tension_scale = tension_scale
@@ -205,7 +205,7 @@ class Motion:
         y, v = self.tip_y(t), self.tip_v(t)
         zero = np.zeros_like(t)
         return {
-            "time": t,
+            "t": t,
             "nodes/position": self.nodes(t),
             "tip/position": np.stack([zero + self.d_o, y], axis=1),
             "nodes/velocity": self.node_velocities(t),
@@ -299,7 +299,7 @@ def write_case(
         params=case.resolved(),
         arrays=m.arrays(),
         metrics={**m.metrics(), **(metrics or {})},
-        solver=SOLVER,
+        solver={**SOLVER, "t_reached": float(m.time[-1])},
         status=status,
         reason=reason,
         extra_attrs=extra_attrs,

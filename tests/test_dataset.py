@@ -3,16 +3,28 @@
 from __future__ import annotations
 
 import math
+from datetime import datetime
 
 import numpy as np
 import pytest
 import xarray as xr
 
 from chaints import casefile
-from chaints.dataset import SERIES, build, dataset_path, merge
+from chaints.case import Case
+from chaints.dataset import (
+    KEYWORDS,
+    PADDING,
+    SERIES,
+    build,
+    dataset_path,
+    frame_grid,
+    merge,
+    parameter_attrs,
+)
 from chaints.errors import InputError
 from chaints.ledger import LedgerWriter
 from chaints.quantities import METRICS, PARAMETERS, SOLVER_STATS
+from chaints.recorder import Recorder
 from chaints.store import case_attrs, case_path
 from chaints.study import make_study
 
@@ -27,16 +39,17 @@ VERSIONS = {
 }
 
 
-def fake_case(study, sc, n_frames, fps=500.0, status="ok", reason="", versions=VERSIONS):
-    t = np.arange(n_frames) / fps
+def fake_case(study, sc, n_frames=None, status="ok", reason="", versions=VERSIONS):
+    """The case file of ``sc`` with its first ``n_frames`` frames (all when None)."""
+    t = sc.case.frame_times()[:n_frames]
     pos = np.stack([0.01 * t, -t - sc.index], axis=1)
     force = np.stack([0.3 + 0 * t, 0.4 + 0 * t], axis=1)  # |F| = 0.5
     metrics = {k: float(sc.index) + i / 100 for i, k in enumerate(METRICS)}
-    solver = {**SOLVER, "steps": 100 + sc.index}
+    solver = {**SOLVER, "steps": 100 + sc.index, "t_reached": float(t[-1])}
     casefile.write(
         case_path(study, sc),
         params=sc.case.resolved(),
-        arrays={"time": t, "tip/position": pos, "support/force": force},
+        arrays={"t": t, "tip/position": pos, "support/force": force},
         metrics=metrics,
         solver=solver,
         status=status,
@@ -49,7 +62,10 @@ def fake_case(study, sc, n_frames, fps=500.0, status="ok", reason="", versions=V
 @pytest.fixture
 def product(tmp_path):
     s = make_study(
-        {"base": {"n_elements": 20}, "sweep": {"n": [0, 1], "opening": [0.045, 0.087, 0.128]}},
+        {
+            "base": {"n_elements": 20, "t_end": 0.02, "fps": 500.0},  # 11 frames
+            "sweep": {"n": [0, 1], "opening": [0.045, 0.087, 0.128]},
+        },
         base_dir=tmp_path,
         name="prod",
         text="sweep: ...\n",
@@ -75,11 +91,13 @@ def test_product_layout(product):
     assert path == dataset_path(s) == s.output / "prod.nc"
     assert not list(s.output.glob(".*.tmp"))
     ds = xr.open_dataset(path, engine="netcdf4")
-    assert dict(ds.sizes) == {"n": 2, "opening": 3, "time": 5 + 4}
+    assert dict(ds.sizes) == {"n": 2, "opening": 3, "t": 11}  # the full grid: 0 to t_end
     assert list(ds.n.values) == [0.0, 1.0] and list(ds.opening.values) == [0.045, 0.087, 0.128]
     for key in ("n", "opening"):
         assert (ds[key].attrs["units"], ds[key].attrs["long_name"]) == PARAMETERS[key]
-    assert ds.time.attrs["units"] == "s" and ds.time.dtype == float
+    np.testing.assert_array_equal(ds.t.values, np.arange(11) / 500)  # exact k / fps
+    assert ds.t.attrs["units"] == "s" and ds.t.attrs["long_name"] == "time since release"
+    assert "axis" not in ds.t.attrs and "standard_name" not in ds.t.attrs
     for k, (units, long_name) in {**METRICS, **SOLVER_STATS, **SERIES}.items():
         assert ds[k].attrs["units"] == units and ds[k].attrs["long_name"] == long_name
         assert ds[k].dtype == float
@@ -89,8 +107,9 @@ def test_product_layout(product):
         at = dict(n=sc.coords["n"], opening=sc.coords["opening"])
         assert ds.fall_ratio.sel(**at).item() == written[sc.index]["fall_ratio"]
         assert ds.steps.sel(**at).item() == 100 + sc.index
-        y = ds.tip_y.sel(**at).values
         nf = 5 + sc.index
+        assert ds.t_reached.sel(**at).item() == (nf - 1) / 500
+        y = ds.tip_y.sel(**at).values
         assert np.allclose(y[:nf], -np.arange(nf) / 500 - sc.index)
         assert np.isnan(y[nf:]).all()  # NaN after the case ends
         assert np.allclose(ds.support_tension.sel(**at).values[:nf], 0.5)
@@ -102,37 +121,64 @@ def test_product_layout(product):
     assert ds.reason.sel(n=0.0, opening=0.128).item() == "max_steps 5 reached"
     last_file = f"cases/{s.cases[-1].hash[:2]}/{s.cases[-1].filename}"
     assert ds.case_file.sel(n=1.0, opening=0.128).item() == last_file
-    # global attributes: CF, provenance, non-swept parameters
+    assert math.isnan(ds.t_reached.sel(**last).item())
+    # global attributes: CF, ACDD, provenance
     a = ds.attrs
-    assert a["Conventions"] == "CF-1.10" and a["history"].endswith("chaints sweep prod.yaml")
+    assert a["Conventions"] == "CF-1.10, ACDD-1.3"
+    assert a["history"].endswith("chaints sweep prod.yaml")
     assert a["study"] == "sweep: ...\n" and a["title"] == "prod"
     # the versions the case files recorded; a study run with two PETSc versions says so
     assert a["petsc_version"] == "3.25.0; 3.26.1"
     for k in ("chaints_version", "petsc4py_version", "mpi_library", "mpi4py_version"):
         assert a[k] == VERSIONS[k]
-    assert a["length"] == 1.512 and a["g"] == 9.81 and a["mass"] == 0.031
-    assert a["n_elements"] == 20 and a["k_contact"] == a["k_c"] and a["max_wall"] == "none"
-    assert "n" not in a and "opening" not in a
+    assert a["summary"].startswith("Phase metrics") and "6 cases over n x opening" in a["summary"]
+    assert a["keywords"] == KEYWORDS and a["license"].startswith("not specified")
+    assert a["creator_name"] and a["comment"] == PADDING
+    datetime.strptime(a["date_created"], "%Y-%m-%dT%H:%M:%SZ")
+    # the parameters the cases share: scalar coordinates with units, not attributes
+    for key in ("length", "g", "mass", "n_elements", "k_c", "k_contact", "max_wall", "petsc"):
+        assert ds[key].dims == () and key in ds.coords and key not in a, key
+        assert ds[key].attrs == parameter_attrs(key)
+    assert ds.length.item() == 1.512 and ds.g.item() == 9.81 and ds.mass.item() == 0.031
+    assert ds.n_elements.item() == 20 and ds.n_elements.dtype.kind == "i"
+    assert ds.k_contact.item() == ds.k_c.item() == 9.21e5
+    assert ds.length.attrs == {"units": "m", "long_name": PARAMETERS["length"][1]}
+    # null values are NaN (and say so), the petsc mapping its JSON, text keys have no units
+    assert math.isnan(ds.max_wall.item()) and math.isnan(ds.stop_after_fall.item())
+    assert ds.max_wall.attrs["comment"] == "NaN: not set (null in the case)"
+    assert ds.petsc.item() == "{}" and ds.axial_law.item() == "stiffening"
+    assert "units" not in ds.axial_law.attrs
+    for k in SERIES:
+        assert ds[k].attrs["comment"] == PADDING
 
 
 def test_zip_layout_and_dependent_parameter(tmp_path):
     s = make_study(
-        {"sweep": {"k_c": [5e5, 9e5], "opening": [0.045, 0.087]}, "combine": "zip"},
+        {
+            "base": {"t_end": 0.01},
+            "sweep": {"k_c": [5e5, 9e5], "fps": [500.0, 300.0]},
+            "combine": "zip",
+        },
         base_dir=tmp_path,
         name="z",
     )
     s.output.mkdir()
     for sc in s.cases:
-        fake_case(s, sc, n_frames=4, fps=500.0 if sc.index == 0 else 250.0)
+        fake_case(s, sc)
     ds = xr.open_dataset(build(s, history="h"))
-    assert dict(ds.sizes) == {"case": 2, "time": 6}  # union of 0..3/500 and 0..3/250
-    assert ds.k_c.dims == ("case",) and list(ds.opening.values) == [0.045, 0.087]
-    assert ds.t_fall.dims == ("case",) and ds.tip_y.dims == ("case", "time")
-    # k_contact follows the swept k_c: a variable, not a global attribute
-    assert "k_contact" not in ds.attrs and list(ds.k_contact.values) == [5e5, 9e5]
-    y1 = ds.tip_y.isel(case=1).values
-    assert np.isfinite(y1).sum() == 4
-    assert ds.tip_y.isel(case=1).sel(time=0.012).item() == pytest.approx(-0.012 - 1)
+    # the union of k / 500 (k <= 5) and k / 300 (k <= 3): 5 / 500 and 3 / 300 are one double
+    assert dict(ds.sizes) == {"case": 2, "t": 8}
+    np.testing.assert_array_equal(ds.t.values, np.union1d(np.arange(6) / 500, np.arange(4) / 300))
+    assert ds.k_c.dims == ("case",) and list(ds.fps.values) == [500.0, 300.0]
+    assert ds.t_fall.dims == ("case",) and ds.tip_y.dims == ("case", "t")
+    # k_contact follows the swept k_c: a coordinate on the case dimension
+    assert ds.k_contact.dims == ("case",) and "k_contact" in ds.coords
+    assert list(ds.k_contact.values) == [5e5, 9e5] and "k_contact" not in ds.attrs
+    # each case's frames at the times they equal, NaN between them
+    y1 = ds.tip_y.isel(case=1)
+    assert np.isfinite(y1.values).sum() == 4
+    assert y1.sel(t=0.01).item() == -0.01 - 1 and y1.sel(t=1 / 300).item() == -1 / 300 - 1
+    assert np.isnan(y1.sel(t=0.002).item())
 
 
 def test_stale_and_foreign_files_are_not_taken(product):
@@ -190,13 +236,14 @@ def test_merge_errors(tmp_path):
         merge(tmp_path, history="h")
 
 
-def ledger_case(study, sc, writer, n_frames=4, shift=0.0, fps=500.0):
+def ledger_case(study, sc, writer, n_frames=4, shift=0.0):
     """A case file plus the ledger record of it, as a sweep's rank writes them."""
-    metrics = fake_case(study, sc, n_frames, fps=fps)
-    t = np.arange(n_frames) / fps
+    metrics = fake_case(study, sc, n_frames)
+    t = sc.case.frame_times()[:n_frames]
     metrics = {k: v + shift for k, v in metrics.items()}
     series = {"time": t, "tip_y": -t - sc.index + shift, "support_tension": 0.5 + 0 * t}
-    writer.add(sc.hash, case_path(study, sc), "ok", "", metrics, {**SOLVER, "steps": 7}, series)
+    solver = {**SOLVER, "steps": 7, "t_reached": float(t[-1])}
+    writer.add(sc.hash, case_path(study, sc), "ok", "", metrics, solver, series)
     return metrics
 
 
@@ -213,9 +260,9 @@ def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
         at = dict(n=sc.coords["n"], opening=sc.coords["opening"])
         assert ds.fall_ratio.sel(**at).item() == want[sc.index]["fall_ratio"]  # the ledger's
         assert ds.steps.sel(**at).item() == 7
-        np.testing.assert_array_equal(
-            ds.tip_y.sel(**at).values, -np.arange(4) / 500 - sc.index + 0.25
-        )
+        y = ds.tip_y.sel(**at).values
+        np.testing.assert_array_equal(y[:4], -np.arange(4) / 500 - sc.index + 0.25)
+        assert np.isnan(y[4:]).all() and ds.t_reached.sel(**at).item() == 3 / 500
     assert ds.attrs["petsc_version"] == VERSIONS["petsc_version"]
     assert (ds.status.values == "ok").all()
 
@@ -256,3 +303,94 @@ def test_ledger_flushes_by_count_into_new_files(tmp_path):
     assert np.isnan(summary["metrics"]["t_fall"]) and summary["versions"] == VERSIONS
     f.write_bytes(b"xy")  # another file now: the record no longer vouches for it
     assert led.entry(f"{5:012x}", f) is None
+
+
+def test_a_ledger_of_0_1_0_has_no_t_reached(product, monkeypatch):
+    """Records written before t_reached was a solver statistic: NaN, the rest as recorded."""
+    from chaints import ledger
+
+    s = product
+    old = {k: v for k, v in SOLVER_STATS.items() if k != "t_reached"}
+    monkeypatch.setattr(ledger, "SOLVER_STATS", old)
+    w = LedgerWriter(s.output / "records", VERSIONS)
+    for sc in s.cases:
+        ledger_case(s, sc, w)
+    w.flush()
+    monkeypatch.undo()
+    ds = xr.open_dataset(build(s, history="h"))
+    assert np.isnan(ds.t_reached.values).all() and (ds.steps.values == 7).all()
+
+
+def test_the_grid_is_the_studys_whatever_ran(product):
+    """No case file at all: every case missing, ``t`` still 0 to t_end, the series NaN."""
+    s = product
+    np.testing.assert_array_equal(frame_grid(s), s.cases[0].case.frame_times())
+    ds = xr.open_dataset(build(s, history="h"))
+    np.testing.assert_array_equal(ds.t.values, np.arange(11) / 500)
+    assert (ds.status.values == "missing").all() and np.isnan(ds.tip_y.values).all()
+
+
+@pytest.mark.parametrize("engine", ["h5netcdf", "netcdf4"])
+def test_both_engines_read_named_dimensions(product, engine):
+    s = product
+    for sc in s.cases:
+        fake_case(s, sc, 7)
+    with xr.open_dataset(build(s, history="h"), engine=engine) as ds:
+        assert dict(ds.sizes) == {"n": 2, "opening": 3, "t": 11}
+        assert ds.tip_y.dims == ("n", "opening", "t") and ds.fall_ratio.dims == ("n", "opening")
+        assert ds.length.dims == () and ds.length.item() == 1.512
+        assert ds.t.encoding.get("_FillValue") is None  # CF 2.5.1: none on coordinates
+        assert not [d for d in ds.dims if str(d).startswith("phony_dim")]
+
+
+def test_metadata_of_the_study_overrides_the_defaults(tmp_path):
+    meta = {"license": "CC-BY-4.0", "creator_name": "A. Tester", "project": "folded chains"}
+    s = make_study(
+        {"base": {"t_end": 0.01}, "sweep": {"n": [1]}, "metadata": meta}, base_dir=tmp_path
+    )
+    s.output.mkdir()
+    a = xr.open_dataset(build(s, history="h")).attrs
+    assert {k: a[k] for k in meta} == meta
+    assert a["keywords"] == KEYWORDS and a["summary"].startswith("Phase metrics")
+    # merge rebuilds the study from the folder: the metadata come with it
+    from chaints.store import write_study_file
+
+    write_study_file(s)
+    path, again = merge(s.output, history="merge")
+    assert again.metadata == meta and xr.open_dataset(path).attrs["license"] == "CC-BY-4.0"
+
+
+class _Vec:
+    def getArray(self, readonly: bool = False) -> np.ndarray:
+        return np.zeros(1)
+
+
+class _StepTS:
+    """A TS that steps through ``times``: all the recorder needs to place frames."""
+
+    def __init__(self, times) -> None:
+        self.times, self.prev = times, 0.0
+
+    def interpolate(self, t, vec) -> None:
+        pass
+
+    def getPrevTime(self) -> float:
+        return self.prev
+
+    def run(self, monitor) -> None:
+        for k, t in enumerate(self.times):
+            monitor(self, k, t, _Vec())
+            self.prev = t
+
+
+@pytest.mark.parametrize(
+    "fps, t_end", [(2000.0, 0.7), (500.0, 0.6), (3000.0, 1e-3), (7.0, 1.0), (2000 / 3, 0.55)]
+)
+def test_frame_times_are_the_recorders_bitwise(fps, t_end):
+    """Case.frame_times is what the TS monitor writes for a run that reaches t_end."""
+    rec = Recorder(fps, lambda u: (0.0,) * 5, lambda u: 0.0, scratch=_Vec())
+    steps = np.sort(np.random.default_rng(1).uniform(0, t_end, 37))
+    _StepTS([0.0, *steps, t_end]).run(rec)
+    want = Case(fps=fps, t_end=t_end).frame_times()
+    assert np.array_equal(np.array(rec.times), want)
+    assert np.array_equal(want, np.arange(want.size) / fps)  # k / fps, k = 0 .. K

@@ -25,7 +25,7 @@ LAYERS = {
     ],
     "schema": ["case", "study"],
     "numerics": ["model", "state", "wave", "buckling", "metrics", "recorder", "events"],
-    "files": ["casefile", "ledger", "store", "dataset", "progress", "status"],
+    "files": ["casefile", "ledger", "store", "dataset", "readers", "progress", "status"],
     "petsc": ["reasons", "equilibrium", "problem", "run"],
     "parallel": ["batchjob", "queue", "sweep"],
     "command": ["cli"],

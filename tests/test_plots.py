@@ -22,7 +22,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import h5py
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -34,6 +33,7 @@ from PIL import Image
 from scipy.integrate import quad
 from scipy.signal import savgol_filter
 
+from chaints import casefile
 from chaints.cli import main
 from chaints.errors import InputError
 from chaints.wave import arc_from_tip, turn_rate
@@ -1009,11 +1009,13 @@ def test_calkin_march_fall_ratio():
 def test_continuum_marked_only_where_it_applies():
     from postprocess.maps import continuum_applies
 
-    ideal = xr.Dataset(attrs={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
-    paper = xr.Dataset(attrs={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
+    ideal = xr.Dataset(coords={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
+    paper = xr.Dataset(coords={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
+    swept = xr.Dataset(coords={"k_d": [0.0, 1.0], "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
     assert continuum_applies(ideal, "fall_ratio")
     assert not continuum_applies(ideal, "t_fall")
     assert not continuum_applies(paper, "fall_ratio")
+    assert not continuum_applies(swept, "fall_ratio")
 
 
 # ------------------------------------------------------------------ bad inputs -> exit 2
@@ -1142,26 +1144,25 @@ def ne_dataset(tmp_path_factory):
 
 
 def _read(path: Path) -> tuple[dict, dict]:
-    """The arrays and root attributes of a case file, read directly."""
-    with h5py.File(path, "r") as h5:
-        arrays = {
-            k: h5[k][()]
-            for k in (
-                "time",
-                "nodes/position",
-                "tip/position",
-                "tip/velocity",
-                "support/force",
-                "wave/front",
-                "energy/kinetic",
-                "energy/gravity",
-                "energy/axial",
-                "energy/bending",
-                "energy/dissipated",
-            )
-        }
-        metrics = dict(h5["metrics"].attrs)
-        return arrays, {**dict(h5.attrs), **{k: v for k, v in metrics.items() if k != "units"}}
+    """The arrays of a case file, and its parameters with its metrics."""
+    arrays = casefile.read_arrays(
+        path,
+        [
+            "t",
+            "nodes/position",
+            "tip/position",
+            "tip/velocity",
+            "support/force",
+            "wave/front",
+            "energy/kinetic",
+            "energy/gravity",
+            "energy/axial",
+            "energy/bending",
+            "energy/dissipated",
+        ],
+    )
+    s = casefile.read_summary(path)
+    return arrays, {**s["params"], **s["metrics"]}
 
 
 @pytest.mark.petsc
@@ -1169,7 +1170,7 @@ def test_sequence_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     assert _plot("sequence", f, "--times-ms", "0,100,300,450", "-o", tmp_path / "seq.png") == 0
     a, _ = _read(f)
-    frames = [int(np.argmin(np.abs(a["time"] - x / 1e3))) for x in (0, 100, 300, 450)]
+    frames = [int(np.argmin(np.abs(a["t"] - x / 1e3))) for x in (0, 100, 300, 450)]
     for ax, i in zip(saved[0].axes, frames, strict=True):
         (chain,) = [ln for ln in ax.lines if len(ln.get_xdata()) == a["nodes/position"].shape[1]]
         assert_array_equal(xy(chain), a["nodes/position"][i])
@@ -1186,7 +1187,7 @@ def test_kinematics_end_to_end(smoke, saved, tmp_path):
         a, at = _read(f)
         assert_line(
             ln,
-            a["time"] / math.sqrt(2 * at["length"] / at["g"]),
+            a["t"] / math.sqrt(2 * at["length"] / at["g"]),
             a["tip/position"][:, 1] / at["length"],
         )
 
@@ -1196,9 +1197,9 @@ def test_freefall_end_to_end(smoke, saved, tmp_path):
     nc = smoke[0]
     assert _plot("freefall", nc, "-o", tmp_path / "ff.png") == 0
     with xr.open_dataset(nc) as ds:
-        tip = ds["tip_y"].stack(_case=("n", "opening")).transpose("_case", "time").values
-        t_ff = math.sqrt(2 * ds.attrs["length"] / ds.attrs["g"])
-        x, L = ds["time"].values / t_ff, ds.attrs["length"]
+        tip = ds["tip_y"].stack(_case=("n", "opening")).transpose("_case", "t").values
+        L = ds["length"].item()
+        x = ds["t"].values / math.sqrt(2 * L / ds["g"].item())
     for ln, y in zip(series(saved[0].axes[0]), tip, strict=True):
         assert_line(ln, x, y / L)
 
@@ -1210,7 +1211,7 @@ def test_support_end_to_end(smoke, saved, tmp_path):
     a, at = _read(f)
     F = a["support/force"] / (at["mass"] * at["g"])
     line = labelled(saved[0].axes[0])["$|F_O|/(Mg)$"]
-    assert_line(line, a["time"] * 1e3, np.hypot(F[:, 0], F[:, 1]))
+    assert_line(line, a["t"] * 1e3, np.hypot(F[:, 0], F[:, 1]))
 
 
 @pytest.mark.petsc
@@ -1220,7 +1221,7 @@ def test_energy_end_to_end(smoke, saved, tmp_path):
     a, _ = _read(f)
     ug = a["energy/gravity"]
     line = labelled(saved[0].axes[0])["gravitational energy released $-\\Delta U_g$"]
-    assert_line(line, a["time"] * 1e3, -(ug - ug[0]) * 1e3)
+    assert_line(line, a["t"] * 1e3, -(ug - ug[0]) * 1e3)
 
 
 @pytest.mark.petsc
@@ -1229,7 +1230,7 @@ def test_phases_end_to_end(smoke, saved, tmp_path):
     assert _plot("phases", f, "-o", tmp_path / "p.png") == 0
     a, at = _read(f)
     ah, _, av, _ = saved[0].axes
-    assert_line(labelled(av)["tip speed $|v|$"], a["time"] * 1e3, np.hypot(*a["tip/velocity"].T))
+    assert_line(labelled(av)["tip speed $|v|$"], a["t"] * 1e3, np.hypot(*a["tip/velocity"].T))
     assert spans(ah)[0][:2] == pytest.approx((at["t_whip_start"] * 1e3, at["t_whip_end"] * 1e3))
 
 
@@ -1239,7 +1240,7 @@ def test_wave_end_to_end(smoke, saved, tmp_path):
     assert _plot("wave", f, "-o", tmp_path / "w.png") == 0
     a, _ = _read(f)
     line = labelled(saved[0].axes[0])["front (/wave/front)"]
-    assert_line(line, a["time"] * 1e3, a["wave/front"])
+    assert_line(line, a["t"] * 1e3, a["wave/front"])
 
 
 @pytest.mark.petsc
@@ -1270,7 +1271,7 @@ def test_animate_end_to_end(smoke, saved, tmp_path):
     with Image.open(out) as im:
         assert im.format == "GIF" and im.n_frames == 25
     a, at = _read(f)
-    i = int(np.argmin(np.abs(a["time"] - at["t_fall"])))
+    i = int(np.argmin(np.abs(a["t"] - at["t_fall"])))
     (chain,) = [
         ln for ln in saved[0].axes[0].lines if len(ln.get_xdata()) == a["nodes/position"].shape[1]
     ]

@@ -46,8 +46,8 @@ def continuum_time(x: float) -> float:
 
 
 def time_to_fall(path, frac):
-    a = casefile.read_arrays(path, ["time", "tip/position"])
-    t, y = a["time"], a["tip/position"][:, 1]
+    a = casefile.read_arrays(path, ["t", "tip/position"])
+    t, y = a["t"], a["tip/position"][:, 1]
     k = int(np.argmax(-y >= frac * L))
     return float(np.interp(frac * L, -y[k - 1 : k + 1], t[k - 1 : k + 1]))
 
@@ -124,25 +124,25 @@ def test_case_file_layout(t2_small):
     res, path = t2_small
     s = casefile.read_summary(path)
     a = casefile.read_arrays(path)
-    F = a["time"].size
+    F = a["t"].size
     assert a["nodes/position"].shape == (F, 41, 2)
     for name in ("tip/position", "tip/velocity", "tip/acceleration", "support/force"):
         assert a[name].shape == (F, 2)
     assert a["elements/tension"].shape == (F, 40) and a["wave/front"].shape == (F,)
-    assert np.isnan(a["wave/front"][a["time"] < s["metrics"]["t_whip_start"]]).all()
+    assert np.isnan(a["wave/front"][a["t"] < s["metrics"]["t_whip_start"]]).all()
     # t_end = 0.6 s ends before the rebound's apex: NaN, and the file says why
     assert math.isnan(s["metrics"]["t_rebound_apex"]) and math.isnan(s["metrics"]["rebound_height"])
     assert s["notes"] == [
         "the rebound apex was not reached by t = 0.6 s: t_rebound_apex, rebound_height NaN"
     ]
-    np.testing.assert_allclose(np.diff(a["time"]), 1 / 2000, rtol=1e-9)
+    np.testing.assert_allclose(np.diff(a["t"]), 1 / 2000, rtol=1e-9)
     np.testing.assert_array_equal(a["tip/position"], a["nodes/position"][:, -1])
     assert s["params"]["n_elements"] == 40 and s["params"]["k_contact"] == 9.21e5
     assert s["solver"]["steps"] > 100 and s["solver"]["converged_reason"] == "CONVERGED_TIME"
     assert s["metrics"]["t_fall"] == res.metrics["t_fall"]
     # acceleration from the model forces integrates to the velocity (10 ms to 300 ms; it carries
     # bead-scale vibrations of a few m/s^2, so compare integrals, not pointwise differences)
-    t = a["time"]
+    t = a["t"]
     sel = (t >= 0.01) & (t <= 0.3)
     dv = a["tip/velocity"][sel, 1][-1] - a["tip/velocity"][sel, 1][0]
     integral = np.trapezoid(a["tip/acceleration"][sel, 1], t[sel])
@@ -250,7 +250,7 @@ def test_max_wall_keeps_its_reason_and_the_frames(tmp_path):
     assert res.reason.startswith("max_wall 0.3 s exceeded at t = "), res.reason
     t_stop = float(res.reason.split("t = ")[1].split()[0])
     assert 0 < t_stop < 0.6 and res.solver["t_reached"] == pytest.approx(t_stop, rel=1e-5)
-    t = casefile.read_arrays(tmp_path / "w.h5", ["time"])["time"]
+    t = casefile.read_arrays(tmp_path / "w.h5", ["t"])["t"]
     assert t.size > 10 and t[-1] <= res.solver["t_reached"]
     assert casefile.read_summary(tmp_path / "w.h5")["reason"] == res.reason
 

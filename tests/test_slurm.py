@@ -130,11 +130,12 @@ def mpich_segments(jobid: str) -> list[str]:
 
 
 def assert_same_dataset(got: xr.Dataset, want: xr.Dataset) -> None:
-    """Equal in every variable and attribute but the wall time and the history line."""
+    """Equal in every variable and attribute but the wall time, history and creation date."""
     assert_same_metrics(got, want, list(METRICS))  # first, for a readable message
     a, b = got.drop_vars("wall_time"), want.drop_vars("wall_time")
     for d in (a, b):
         d.attrs.pop("history")
+        d.attrs.pop("date_created")
     xr.testing.assert_identical(a, b)
 
 

@@ -72,6 +72,18 @@ def test_base_from_case_file_and_output(tmp_path):
     assert [c.hash for c in again.cases] == [c.hash for c in s.cases]
 
 
+def test_metadata_key(tmp_path):
+    meta = {"license": "CC-BY-4.0", "creator_name": "A. Tester"}
+    p = write_study(tmp_path, "m", {"sweep": {"n": [1]}, "metadata": meta})
+    s = load_study(p)
+    assert s.metadata == meta
+    # stored with the definition; definitions of 0.1.0 have none
+    assert from_definition(json.loads(s.definition_json()), output=s.output).metadata == meta
+    old = {k: v for k, v in s.definition().items() if k != "metadata"}
+    assert from_definition(old, output=s.output).metadata == {}
+    assert load_study(write_study(tmp_path, "none", "sweep: {n: [1]}\n")).metadata == {}
+
+
 def test_case_hash_is_sha256_of_resolved_case():
     import hashlib
 
@@ -140,6 +152,22 @@ BAD = {
     "sweep_petsc": ("sweep: {petsc: [{a: 1}]}\n", "cannot be swept"),
     "range_on_text_key": ("sweep: {axial_law: {start: 0, stop: 1, num: 2}}\n", "text key"),
     "yaml_syntax": ("sweep: {n: [1, 2}\n", "YAML syntax error"),
+    "metadata_not_a_mapping": (
+        "sweep: {n: [1]}\nmetadata: CC-BY-4.0\n",
+        "metadata: value 'CC-BY-4.0' is not allowed: must be a mapping of ACDD attributes",
+    ),
+    "metadata_unknown_key": (
+        "sweep: {n: [1]}\nmetadata: {licence: MIT}\n",
+        "metadata: unknown key 'licence' (value 'MIT'); allowed: summary, keywords,",
+    ),
+    "metadata_not_text": (
+        "sweep: {n: [1]}\nmetadata: {keywords: [chain, whip]}\n",
+        "metadata.keywords: value ['chain', 'whip'] is not allowed: must be non-empty text",
+    ),
+    "metadata_reserved_key": (
+        "sweep: {n: [1]}\nmetadata: {date_created: '2026-01-01'}\n",
+        "unknown key 'date_created'",
+    ),
     "geometry_per_case": ("base: {n_elements: 10}\nsweep: {gap: [0.001, 0.2]}\n", "gap: value 0.2"),
 }
 

@@ -15,12 +15,15 @@ import pytest
 import xarray as xr
 import yaml
 
+from chaints import casefile
+from chaints.case import Case
 from chaints.quantities import METRICS, PARAMETERS
 
 from _sweeputil import (
     CHAINTS,
     TINY_BASE,
     TINY_SWEEP,
+    assert_cf_clean,
     assert_same_metrics,
     chaints,
     env,
@@ -62,7 +65,7 @@ def tiny(tmp_path_factory):
 
 def test_mpi_sweep_dataset(tiny):
     ds, r = tiny["ds"], tiny["run"]
-    assert dict(ds.sizes) == {"opening": 2, "n_elements": 2, "time": ds.sizes["time"]}
+    assert dict(ds.sizes) == {"opening": 2, "n_elements": 2, "t": 301}  # 0 to t_end at 500 fps
     assert list(ds.opening.values) == TINY_SWEEP["opening"]
     assert list(ds.n_elements.values) == TINY_SWEEP["n_elements"]
     assert ds.n_elements.attrs["units"] == PARAMETERS["n_elements"][0]
@@ -81,24 +84,27 @@ def test_mpi_sweep_dataset(tiny):
     assert np.isnan(ds.t_rebound_apex.values).all() and np.isnan(ds.rebound_height.values).all()
     assert ((ds.fall_ratio > 0.8) & (ds.fall_ratio < 1.0)).all()
     assert (ds.steps > 0).all() and (ds.wall_time > 0).all()
-    # trajectories on the frame times, NaN after each case stopped (0.02 s after its fall)
-    assert ds.time.attrs["units"] == "s" and ds.time.values[1] == pytest.approx(1 / 500)
+    # trajectories on the study's frame grid, NaN after each case stopped (0.02 s after its fall)
+    assert ds.t.attrs["units"] == "s"
     for k in SERIES:
-        assert ds[k].dims == ("opening", "n_elements", "time")
+        assert ds[k].dims == ("opening", "n_elements", "t")
     for o in ds.opening.values:
         for n in ds.n_elements.values:
             y = ds.tip_y.sel(opening=o, n_elements=n).values
             ends = np.isfinite(y).sum()
             assert np.isfinite(y[:ends]).all() and np.isnan(y[ends:]).all()
-            t_last = ds.time.values[ends - 1]
-            assert t_last <= ds.t_fall.sel(opening=o, n_elements=n).item() + 0.02 + 1e-9
+            t_reached = ds.t_reached.sel(opening=o, n_elements=n).item()
+            t_fall = ds.t_fall.sel(opening=o, n_elements=n).item()
+            assert t_reached == pytest.approx(t_fall + 0.02, abs=1e-9)
+            assert ds.t.values[ends - 1] <= t_reached < ds.t.values[ends]
             assert y[0] == pytest.approx(0.0, abs=1e-12)
             assert np.nanmax(ds.support_tension.sel(opening=o, n_elements=n).values) > 0
     a = ds.attrs
-    assert a["Conventions"] == "CF-1.10" and a["title"] == "tiny test study"
+    assert a["Conventions"] == "CF-1.10, ACDD-1.3" and a["title"] == "tiny test study"
     assert "chaints sweep" in a["history"] and "2 MPI ranks" in a["history"]
     assert a["study"] == tiny["study"].read_text()
-    assert a["length"] == 1.512 and a["fps"] == 500.0 and a["stop_after_fall"] == 0.02
+    assert ds.length.item() == 1.512 and ds.fps.item() == 500.0
+    assert ds.stop_after_fall.item() == 0.02 and ds.stop_after_fall.dims == ()
     from petsc4py import PETSc
 
     assert a["petsc_version"] == ".".join(map(str, PETSc.Sys.getVersion()))
@@ -113,6 +119,21 @@ def test_mpi_sweep_dataset(tiny):
         assert re.fullmatch(r"cases/([0-9a-f]{2})/case-\1[0-9a-f]{10}\.h5", f), f
     assert not list(tiny["out"].rglob(".*"))
     assert (tiny["out"] / "study.json").is_file() and list(tiny["out"].glob("records/*.npz"))
+
+
+def test_frame_times_are_k_over_fps_bitwise(tiny):
+    """Case files and dataset hold the same doubles, k / fps (Case.frame_times)."""
+    ds = tiny["ds"]
+    full = Case(**TINY_BASE).frame_times()
+    np.testing.assert_array_equal(full, np.arange(301) / 500)
+    assert np.array_equal(ds.t.values, full)
+    for f in ds.case_file.values.ravel():
+        t = casefile.read_arrays(tiny["out"] / f, ["t"])["t"]
+        assert 200 < t.size < full.size and np.array_equal(t, full[: t.size])
+
+
+def test_dataset_passes_the_cf_checker(tiny, tmp_path):
+    assert_cf_clean(tiny["out"] / "tiny.nc", tmp_path)
 
 
 def test_one_rank_equals_two_ranks_bitwise(tiny, tmp_path):
@@ -208,6 +229,8 @@ def test_failed_case_is_recorded_and_others_finish(tmp_path):
     assert "max_steps 30 reached" in ds.reason.values[0]
     assert np.isfinite(ds.fall_ratio.values[1:]).all()
     assert np.isfinite(ds.tip_y.values[0]).sum() > 0  # the part it did compute is kept
+    t_reached = ds.t_reached.values[0]
+    assert 0 < t_reached < 0.1 and np.isnan(ds.tip_y.values[0][ds.t.values > t_reached]).all()
     assert "max_steps 30 reached" in r.stdout  # summary table
     # the failure is a complete record: a rerun does not recompute it
     r2 = chaints("sweep", study)
