@@ -5,7 +5,7 @@ guess two vertical strands joined by a half circle of diameter d_o (or the
 catenary for wide openings), solve the gap-free chain, then the full model
 from that solution, each with PETSc SNES (line-search Newton) on the analytic
 tangent stiffness, and pseudo-transient continuation (TSPSEUDO) where Newton
-stalls.
+stalls, finished by Newton from TSPSEUDO's result.
 """
 
 from __future__ import annotations
@@ -156,19 +156,29 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
 
 
 def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Newton from ``X``; where it fails, TSPSEUDO, then Newton again from where TSPSEUDO
+    stopped: TSPSEUDO ends on its own relative criterion, at times just above
+    RESIDUAL_TOL (1.02e-8 N at NE = 8, d_o = 0.087 m), from where Newton converges."""
     tried = []
+    start = X
     for name, method, names in (
         ("newtonls", _newton, SNES_REASONS),
         ("pseudo", _pseudo, TS_REASONS),
+        ("pseudo+newtonls", _newton, SNES_REASONS),
     ):
-        st = _Statics(case, p, X)
-        code, its = method(st, X)
+        st = _Statics(case, p, start)
+        code, its = method(st, start)
         reason = names.get(code, str(code))
         res = st.max_residual()
         info = {"method": name, "iterations": its, "residual": res, "reason": reason}
-        if res <= RESIDUAL_TOL and np.all(np.isfinite(st.X)):
+        finite = bool(np.all(np.isfinite(st.X)))
+        if res <= RESIDUAL_TOL and finite:
             return st.X.copy(), info
         tried.append(f"{name}: reason {reason}, max residual {res:.3g} N after {its} iterations")
+        if name == "pseudo":
+            if not finite:
+                break
+            start = st.X.copy()
     raise EquilibriumError("static equilibrium not found: " + "; ".join(tried))
 
 

@@ -12,6 +12,21 @@ A study file (YAML) is a mapping::
     output: n_sweep                      # folder (default: next to the study, named after it)
     metadata: {license: CC-BY-4.0}       # ACDD attributes of the dataset (optional, text)
 
+or, instead of ``sweep`` (and without ``combine``), a sampled design::
+
+    sample:
+      method: lhs                        # lhs, sobol, halton (scipy.stats.qmc) or random
+      n: 64                              # number of cases (sobol: a power of 2)
+      seed: 1                            # required: the same seed gives the same cases
+      scramble: true                     # (default; lhs, sobol and halton only)
+      ranges:                            # numeric case key -> {min, max[, log]}
+        opening: {min: 0.01, max: 0.5}
+        c_d: {min: 1.0e-5, max: 1.0e-3, log: true}   # uniform in log
+        n_elements: {min: 8, max: 200, log: true}    # an integer key: rounded
+
+A sample expands like ``combine: zip``: one case per point, one ``case``
+dimension (:func:`sample_values`).
+
 Relative paths (``base`` as a file, ``output``) are taken from the study
 file's folder. Everything is validated before anything runs: every error is
 one :class:`~chaints.case.InputError` line naming the key, the value and
@@ -26,13 +41,15 @@ options, not parameters, and are not part of the hash.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import itertools
 import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_origin
+from types import NoneType, UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
 import numpy as np
 
@@ -40,7 +57,7 @@ from .case import Case, make_case
 from .errors import InputError
 from .yamlfile import read_yaml
 
-STUDY_KEYS = ("title", "base", "sweep", "combine", "output", "metadata")
+STUDY_KEYS = ("title", "base", "sweep", "sample", "combine", "output", "metadata")
 #: ACDD 1.3 global attributes a study may give its dataset (``metadata:``); the dataset
 #: sets title, history, source, references, comment and date_created itself
 METADATA_KEYS = (
@@ -72,6 +89,12 @@ METADATA_KEYS = (
 COMBINE = ("product", "zip")
 RANGE_KEYS = ("start", "stop", "num", "log")
 NOT_SWEEPABLE = ("petsc",)
+SAMPLE_KEYS = ("method", "n", "seed", "scramble", "ranges")
+SAMPLE_METHODS = ("lhs", "sobol", "halton", "random")
+SAMPLE_RANGE_KEYS = ("min", "max", "log")
+#: significant digits of a sampled float value (the case hashes then do not hang on the
+#: last bits of exp and log on one machine or another)
+SAMPLE_DIGITS = 12
 
 
 def case_json(case: Case) -> str:
@@ -155,6 +178,7 @@ class Study:
     source: str = "study"
     cases: list[StudyCase] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)  # ACDD attributes given
+    sample: dict[str, Any] | None = None  # the validated ``sample:`` of a sampled study
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -168,8 +192,13 @@ class Study:
         return (len(self.cases),)
 
     def definition(self) -> dict[str, Any]:
-        """What :func:`from_definition` needs to rebuild the expansion (stored in case files)."""
-        return {
+        """What :func:`from_definition` needs to rebuild the expansion (stored in case files).
+
+        A sampled study stores its sampled values as a zip sweep (so a folder
+        rebuilds the same cases whatever the scipy) and its ``sample`` spec
+        (ranges as a list, in the order of the sample's columns).
+        """
+        defn = {
             "name": self.name,
             "title": self.title,
             "base": self.base,
@@ -177,6 +206,10 @@ class Study:
             "combine": self.combine,
             "metadata": self.metadata,
         }
+        if self.sample is not None:
+            ranges = [[k, r] for k, r in self.sample["ranges"].items()]
+            defn["sample"] = {**self.sample, "ranges": ranges}
+        return defn
 
     def definition_json(self) -> str:
         return json.dumps(self.definition(), sort_keys=True, separators=(",", ":"))
@@ -220,7 +253,10 @@ def parse_slice(text: str) -> tuple[int, int]:
 
 
 def _kind(key: str) -> str:
+    """The type of a case key: "int", "str" or "float" (every other key; ``petsc`` too)."""
     ann = Case.model_fields[key].annotation
+    if get_origin(ann) in (Union, UnionType):  # int | None: an int key that may be null
+        ann = next(a for a in get_args(ann) if a is not NoneType)
     if ann is int:
         return "int"
     if ann is str or get_origin(ann) is Literal:
@@ -350,27 +386,25 @@ def make_study(
     base = dict(base)
     make_case(base, source=f"{src}: base")
 
-    sweep_spec = data.get("sweep")
-    if not isinstance(sweep_spec, Mapping) or not sweep_spec:
-        raise InputError(
-            f"{src}: sweep: value {sweep_spec!r} is not allowed: must be a mapping "
-            "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]}"
-        )
-    for key in sweep_spec:
-        if key not in Case.model_fields:
+    sample = None
+    if "sample" in data:
+        if "sweep" in data:
             raise InputError(
-                f"{src}: sweep: unknown case key '{key}'; allowed: "
-                + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE)
+                f"{src}: sweep and sample are exclusive: give sweep (a grid or a zip "
+                "of lists) or sample (a sampled design), not both"
             )
-        if key in NOT_SWEEPABLE:
+        if "combine" in data:
             raise InputError(
-                f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
-                "options); sweep ts_type, rtol, atol or give PETSc options on "
-                "the command line"
+                f"{src}: combine: value {data['combine']!r} is not allowed with sample: "
+                "a sample is one case per point (one 'case' dimension, like zip); "
+                "remove combine"
             )
-    raw = {key: _values(src, key, spec) for key, spec in sweep_spec.items()}
-
-    combine = data.get("combine", "product")
+        sample = _sample_spec(src, data["sample"])
+        raw = sample_values(sample)
+        combine = "zip"
+    else:
+        raw = _sweep_values(src, data.get("sweep"))
+        combine = data.get("combine", "product")
     if combine not in COMBINE:
         raise InputError(
             f"{src}: combine: value {combine!r} is not allowed: must be one of "
@@ -401,9 +435,181 @@ def make_study(
         text=text,
         source=src,
         metadata=metadata,
+        sample=sample,
     )
     _expand(study, raw)
     return study
+
+
+def _sweep_values(src: str, spec: Any) -> dict[str, list[Any]]:
+    """The study's ``sweep:``: case key -> its values (:func:`_values`), in file order."""
+    if not isinstance(spec, Mapping) or not spec:
+        raise InputError(
+            f"{src}: sweep: value {spec!r} is not allowed: must be a mapping "
+            "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]} "
+            "(or give sample: for a sampled design)"
+        )
+    for key in spec:
+        if key not in Case.model_fields:
+            raise InputError(
+                f"{src}: sweep: unknown case key '{key}'; allowed: "
+                + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE)
+            )
+        if key in NOT_SWEEPABLE:
+            raise InputError(
+                f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
+                "options); sweep ts_type, rtol, atol or give PETSc options on "
+                "the command line"
+            )
+    return {key: _values(src, key, v) for key, v in spec.items()}
+
+
+def _sample_spec(src: str, spec: Any) -> dict[str, Any]:
+    """The study's ``sample:``, validated, with its defaults: method, n, seed, scramble, ranges."""
+    where = f"{src}: sample"
+    if not isinstance(spec, Mapping):
+        raise InputError(
+            f"{where}: value {spec!r} is not allowed: must be a mapping with keys "
+            + ", ".join(SAMPLE_KEYS)
+        )
+    for key in spec:
+        if key not in SAMPLE_KEYS:
+            raise InputError(
+                f"{where}: unknown key '{key}'; allowed keys: {', '.join(SAMPLE_KEYS)}"
+            )
+    for key in ("method", "n", "seed", "ranges"):
+        if key not in spec:
+            raise InputError(
+                f"{where}: missing '{key}': a sample needs method, n, seed and ranges "
+                "(the seed makes a rerun give the same cases)"
+            )
+    method, n, seed = spec["method"], spec["n"], spec["seed"]
+    if method not in SAMPLE_METHODS:
+        raise InputError(
+            f"{where}.method: value {method!r} is not allowed: must be one of "
+            + ", ".join(SAMPLE_METHODS)
+        )
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise InputError(f"{where}.n: value {n!r} is not allowed: must be an integer >= 1")
+    if method == "sobol" and n & (n - 1):
+        lo = 1 << (n.bit_length() - 1)
+        raise InputError(
+            f"{where}.n: value {n} is not allowed for sobol: must be a power of 2 "
+            f"(e.g. {lo} or {2 * lo}; its balance needs it); halton, lhs and random take any n"
+        )
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise InputError(f"{where}.seed: value {seed!r} is not allowed: must be an integer >= 0")
+    scramble = spec.get("scramble", True)
+    if not isinstance(scramble, bool):
+        raise InputError(
+            f"{where}.scramble: value {scramble!r} is not allowed: must be true or false"
+        )
+    if method == "random" and "scramble" in spec:
+        raise InputError(
+            f"{where}.scramble: not allowed with method random: scramble applies to "
+            "lhs, sobol and halton"
+        )
+    ranges = spec["ranges"]
+    if not isinstance(ranges, Mapping) or not ranges:
+        raise InputError(
+            f"{where}.ranges: value {ranges!r} is not allowed: must be a mapping of case "
+            "keys to {min, max} (with optional log: true), e.g. ranges: {n: {min: 0, max: 1}}"
+        )
+    return {
+        "method": method,
+        "n": n,
+        "seed": seed,
+        "scramble": scramble,
+        "ranges": {key: _sample_range(where, key, r) for key, r in ranges.items()},
+    }
+
+
+def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
+    """One ``{min, max[, log]}`` of a sample, validated: {"min", "max", "log"}."""
+    numeric = [k for k in Case.model_fields if k not in NOT_SWEEPABLE and _kind(k) != "str"]
+    if key not in Case.model_fields:
+        raise InputError(
+            f"{where}.ranges: unknown case key '{key}'; allowed (numeric keys): "
+            + ", ".join(numeric)
+        )
+    if key not in numeric:
+        raise InputError(
+            f"{where}.ranges: key '{key}' cannot be sampled (not a number); allowed "
+            "(numeric keys): " + ", ".join(numeric) + f"; sweep {key} with a list instead"
+        )
+    where = f"{where}.ranges.{key}"
+    if not isinstance(spec, Mapping):
+        raise InputError(
+            f"{where}: value {spec!r} is not allowed: must be {{min, max}} with optional log: true"
+        )
+    extra = [k for k in spec if k not in SAMPLE_RANGE_KEYS]
+    if extra:
+        raise InputError(f"{where}: unknown range key '{extra[0]}'; allowed: min, max, log")
+    integer = _kind(key) == "int"
+    for k in ("min", "max"):
+        if k not in spec:
+            raise InputError(
+                f"{where}: range {dict(spec)!r} is missing '{k}': "
+                "a range is {min, max} with optional log: true"
+            )
+        v = spec[k]
+        if not _is_number(v) or not math.isfinite(v):
+            raise InputError(f"{where}.{k}: value {v!r} is not allowed: must be a finite number")
+        if integer and not isinstance(v, int):
+            raise InputError(
+                f"{where}.{k}: value {v!r} is not allowed: {key} is an integer key, give an integer"
+            )
+    lo, hi, log = spec["min"], spec["max"], spec.get("log", False)
+    if not lo < hi:
+        raise InputError(f"{where}: range {dict(spec)!r} is not allowed: needs min < max")
+    if not isinstance(log, bool):
+        raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
+    if log and lo <= 0:
+        raise InputError(f"{where}: range {dict(spec)!r} is not allowed: log: true needs min > 0")
+    return {"min": lo, "max": hi, "log": log}
+
+
+def unit_sample(method: str, n: int, d: int, seed: int, scramble: bool = True) -> np.ndarray:
+    """``n`` points of ``method`` in the unit cube [0, 1)^d, shape (n, d).
+
+    lhs, sobol and halton are :mod:`scipy.stats.qmc`'s engines; random is
+    ``numpy.random.default_rng(seed).random``.
+    """
+    if method == "random":
+        return np.random.default_rng(seed).random((n, d))
+    from scipy.stats import qmc
+
+    engine = {"lhs": qmc.LatinHypercube, "sobol": qmc.Sobol, "halton": qmc.Halton}[method]
+    # scipy >= 1.15 takes rng= (seed= is deprecated); older versions only seed=
+    arg = "rng" if "rng" in inspect.signature(engine).parameters else "seed"
+    return engine(d, scramble=scramble, **{arg: seed}).random(n)
+
+
+def sample_values(sample: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """Each sampled key's ``n`` values (a validated ``sample:``; column j is the j-th range).
+
+    A range maps [0, 1) linearly (log: linearly in log) onto [min, max);
+    float values are rounded to :data:`SAMPLE_DIGITS` significant digits. An
+    integer key maps onto [min - 0.5, max + 0.5) and rounds to the nearest
+    integer, so min and max are as likely as the integers between them (log:
+    each integer k about as likely as log((k + 0.5) / (k - 0.5))).
+    """
+    ranges = sample["ranges"]
+    u = unit_sample(sample["method"], sample["n"], len(ranges), sample["seed"], sample["scramble"])
+    out: dict[str, list[Any]] = {}
+    for j, (key, r) in enumerate(ranges.items()):
+        integer = _kind(key) == "int"
+        lo, hi = (r["min"] - 0.5, r["max"] + 0.5) if integer else (r["min"], r["max"])
+        if r["log"]:
+            a, b = math.log(lo), math.log(hi)
+            x = [math.exp(a + float(t) * (b - a)) for t in u[:, j]]
+        else:
+            x = [lo + float(t) * (hi - lo) for t in u[:, j]]
+        if integer:
+            out[key] = [min(max(round(v), r["min"]), r["max"]) for v in x]
+        else:
+            out[key] = [min(max(float(f"{v:.{SAMPLE_DIGITS}g}"), r["min"]), r["max"]) for v in x]
+    return out
 
 
 def _metadata(src: str, spec: Any) -> dict[str, str]:
@@ -441,10 +647,11 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
     resolved: dict[str, list[Any]] = {k: [None] * len(raw[k]) for k in keys}
     seen: dict[str, StudyCase] = {}
     cases = []
+    what = "sweep" if study.sample is None else "sample"
     for flat, (idx, vals) in enumerate(combos):
         values = dict(zip(keys, vals, strict=True))
         label = ", ".join(f"{k}={v!r}" for k, v in values.items())
-        case = make_case({**study.base, **values}, source=f"{study.source}: sweep case {label}")
+        case = make_case({**study.base, **values}, source=f"{study.source}: {what} case {label}")
         res = case.resolved()
         coords = {k: res[k] for k in keys}
         if study.combine == "product":
@@ -452,9 +659,15 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
                 resolved[k][i] = coords[k]
         h = case_hash(case)
         if h in seen:
+            hint = (
+                ""
+                if study.sample is None
+                else ": rounding an integer key made two points equal; sample fewer points, "
+                "widen its range or sample a float key too"
+            )
             raise InputError(
-                f"{study.source}: sweep: case {label} is not allowed: it repeats "
-                f"case {seen[h].label()} (same resolved parameters)"
+                f"{study.source}: {what}: case {label} is not allowed: it repeats "
+                f"case {seen[h].label()} (same resolved parameters){hint}"
             )
         sc = StudyCase(
             index=flat,
@@ -476,6 +689,9 @@ def from_definition(
     defn: Mapping[str, Any], *, output: str | Path, text: str = "", source: str = "study"
 ) -> Study:
     """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files)."""
+    sample = defn.get("sample")  # sampled studies only; the cases are the stored sweep
+    if sample is not None:
+        sample = {**sample, "ranges": dict(sample["ranges"])}
     study = Study(
         name=defn["name"],
         title=defn.get("title", defn["name"]),
@@ -486,6 +702,7 @@ def from_definition(
         text=text,
         source=source,
         metadata=dict(defn.get("metadata", {})),  # absent from the definitions of 0.1.0
+        sample=sample,
     )
     sweep = defn["sweep"]
     pairs = sweep.items() if isinstance(sweep, Mapping) else sweep

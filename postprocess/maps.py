@@ -7,8 +7,11 @@ uneven grids are drawn as even cells) or as lines (one line per value of
 the second key). With one swept key it is a single line. Other swept keys
 must be fixed with ``select`` (KEY=VALUE, nearest value). Cases whose
 ``status`` is not "ok" are hatched and labelled with their status. For a
-``zip`` study (one ``case`` dimension) the metric is drawn as lines against
-``x``.
+``zip`` or sampled study (one ``case`` dimension) the metric is drawn
+against ``x``: a line when ``x`` runs monotonically along the cases (a zip
+of ranges), else points (a sample); with ``y`` too, the cases are points
+over (``x``, ``y``) coloured by the metric, those whose status is not "ok"
+grey crosses.
 
 ``convergence_figure`` (written by ``plot_convergence``): a metric against
 ``n_elements`` (log axis), one line per value of one other swept key; right
@@ -90,7 +93,7 @@ def map_figure(
     da = _metric(ds, metric, source)
     dims = io.swept_dims(da)
     if dims == ["case"]:
-        return _zip_lines(ds, da, source, metric, x_key)
+        return _case_figure(ds, da, source, metric, x_key, y_key)
     for k in (x_key, y_key):
         if k is not None and k not in dims:
             raise InputError(
@@ -199,23 +202,39 @@ def plot_map(ds, output: str | Path, **options) -> Path:
     return style.save(map_figure(ds, **options), output)
 
 
-def _zip_lines(ds, da, source, metric, x_key) -> Figure:
+def _case_figure(ds, da, source, metric, x_key, y_key) -> Figure:
+    """``metric`` of a study with one ``case`` dimension, per the module docstring."""
     import matplotlib.pyplot as plt
 
     keys = [str(c) for c in ds.coords if c != "case" and ds[c].dims == ("case",)]
     x_key = x_key or (keys[0] if keys else "case")
-    if x_key not in ds.coords:
-        raise InputError(
-            f"{source}: zip study has no coordinate '{x_key}' (has: {', '.join(keys)})"
-        )
+    for k in (x_key, y_key):
+        if k is not None and k not in (*keys, "case"):
+            raise InputError(
+                f"{source}: study has no coordinate '{k}' along 'case' (has: {', '.join(keys)})"
+            )
+    x = ds[x_key].values
     with style.figure_style():
         fig, ax = plt.subplots(figsize=(5.5, 3.8), constrained_layout=True)
-        ax.plot(ds[x_key].values, _values(da), marker="o", **style.series(0))
-        ax.set(
-            xlabel=io.axis_label(ds, x_key),
-            ylabel=io.axis_label(ds, metric),
-            title=f"{metric} — {Path(str(source)).name}",
-        )
+        if y_key is None:
+            step = np.diff(x.astype(float)) if x.dtype.kind in "fiu" else np.ones(1)
+            look = style.series(0)
+            if not ((step > 0).all() or (step < 0).all()):  # a sample: points only
+                look["linestyle"] = "none"
+            ax.plot(x, _values(da), marker="o", **look)
+            ax.set_ylabel(io.axis_label(ds, metric))
+        else:
+            bad, status = _status_mask(ds, da)
+            y, z = ds[y_key].values, _values(da)
+            ok = ~bad & np.isfinite(z)  # an ok case without this metric is left out
+            points = ax.scatter(x[ok], y[ok], c=z[ok], cmap=style.CMAP, s=28, edgecolors="none")
+            fig.colorbar(points, ax=ax).set_label(io.axis_label(ds, metric))
+            if bad.any():
+                label = ", ".join(sorted(set(status[bad])))
+                ax.scatter(x[bad], y[bad], marker="x", color="#777777", label=label)
+                ax.legend(fontsize=8)
+            ax.set_ylabel(io.axis_label(ds, y_key))
+        ax.set(xlabel=io.axis_label(ds, x_key), title=f"{metric} — {Path(str(source)).name}")
     return fig
 
 

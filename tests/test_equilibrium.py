@@ -80,3 +80,31 @@ def test_clear_error_when_it_cannot_converge():
     finally:
         opts.delValue("eq_snes_max_it")
         opts.delValue("eq_ts_max_steps")
+
+
+#: openings at which TSPSEUDO stopped on its relative criterion just above RESIDUAL_TOL
+#: (1.02e-8 to 1.4e-8 N, in the gap-free stage) and the case was lost, before Newton
+#: finished from there
+PSEUDO_STOPPED_SHORT = [
+    0.0872936468234117,
+    0.09049123589693109,
+    0.10736368184092046,
+    0.11739869934967484,
+    0.128024012006003,
+    0.13510755377688843,
+    0.1492746373186593,
+    0.16049024512256127,
+    0.19236618309154577,
+    0.20653326663331664,
+]
+
+
+def test_coarse_chain_rest_shape_over_the_openings_that_were_lost():
+    """NE = 8 at openings 0.08-0.22 m (every mm, and the ten that failed)."""
+    methods = set()
+    for d in [*PSEUDO_STOPPED_SHORT, *np.linspace(0.08, 0.22, 141)]:
+        case = Case(n_elements=8, opening=float(d))
+        X, info = solve_equilibrium(case)
+        assert residual(case, X) <= RESIDUAL_TOL, d
+        methods.update(stage["method"] for stage in info.values())
+    assert "pseudo+newtonls" in methods  # the finishing Newton is what saves them

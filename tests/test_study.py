@@ -58,6 +58,9 @@ def test_zip_and_ranges(tmp_path):
     ints = make_study({"sweep": {"n_elements": {"start": 25, "stop": 400, "num": 5, "log": True}}})
     assert ints.sweep["n_elements"] == [25, 50, 100, 200, 400]
     assert all(isinstance(v, int) for v in ints.sweep["n_elements"])
+    # an integer key that may be null rounds too (it was taken for a float key)
+    ref = make_study({"sweep": {"reference_elements": {"start": 10, "stop": 100, "num": 3}}})
+    assert ref.sweep["reference_elements"] == [10, 55, 100]
 
 
 def test_base_from_case_file_and_output(tmp_path):
