@@ -199,6 +199,22 @@ def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, n
         return {n: h5[p][()] for n, p in found.items() if p in h5}
 
 
+#: the arrays :func:`series` is made from
+SERIES_ARRAYS = ("t", "tip/position", "support/force")
+
+
+def series(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The time series a sweep's ledger and dataset carry, from a case's arrays: ``time``,
+    ``tip_y`` and ``support_tension`` (|F_O|); those whose arrays are absent are left out."""
+    out = {"time": np.asarray(arrays.get("t", np.zeros(0)))}
+    if "tip/position" in arrays:
+        out["tip_y"] = arrays["tip/position"][:, 1]
+    if "support/force" in arrays:
+        force = arrays["support/force"]
+        out["support_tension"] = np.hypot(force[:, 0], force[:, 1])
+    return out
+
+
 def _scalars(group: h5py.Group) -> dict[str, Any]:
     """A group's scalar variables (layout 2) and attributes (layout 1) by name."""
     out = {k: _plain(v) for k, v in group.attrs.items() if k not in ("units", "notes")}

@@ -130,13 +130,7 @@ def _position(study: Study, sc: StudyCase) -> tuple[int, ...]:
 
 def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
     """The ledger's series (time, tip_y, support_tension) of one case, from its file."""
-    a = casefile.read_arrays(case_path(study, sc), ["t", "tip/position", "support/force"])
-    out = {"time": a.get("t", np.zeros(0))}
-    if "tip/position" in a:
-        out["tip_y"] = a["tip/position"][:, 1]
-    if "support/force" in a:
-        out["support_tension"] = np.hypot(a["support/force"][:, 0], a["support/force"][:, 1])
-    return out
+    return casefile.series(casefile.read_arrays(case_path(study, sc), list(casefile.SERIES_ARRAYS)))
 
 
 def _series(
@@ -230,8 +224,7 @@ def _summary_dataset(
         "date_created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "history": history,
         "source": f"chaints {__version__}",
-        "references": "Markou et al., Int. J. Non-Linear Mech. (2023), "
-        "doi:10.1016/j.ijnonlinmec.2022.104257",
+        "references": casefile.REFERENCES,
         "comment": PADDING,
         **_versions(s for _, s in found.values()),
         "study_name": study.name,

@@ -45,9 +45,11 @@ def wave_front(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     return wave.front(traj.time, traj.position, traj.velocity, ph["t_whip_start"], ph["t_whip_end"])
 
 
-def _wave_speeds(case: Case, traj: Trajectory) -> dict[str, float]:
+def _wave_speeds(
+    case: Case, traj: Trajectory, front: tuple[np.ndarray, np.ndarray]
+) -> dict[str, float]:
     """Front speed and sqrt(N / mu) at the front, both over the whip window's frames."""
-    front, element = wave_front(traj)
+    front, element = front
     window = traj.phases["t_whip_start"], traj.phases["t_whip_end"]
     mu = case.mass / case.length
     return {
@@ -75,8 +77,17 @@ def notes(traj: Trajectory) -> list[str]:
     return out
 
 
-def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict[str, float]:
-    """All :data:`METRICS` of one run; NaN where the run did not reach the phase."""
+def compute(
+    case: Case,
+    traj: Trajectory,
+    energy: dict[str, np.ndarray],
+    front: tuple[np.ndarray, np.ndarray],
+) -> dict[str, float]:
+    """All :data:`METRICS` of one run; NaN where the run did not reach the phase.
+
+    ``energy`` is :func:`frame_energies`, ``front`` :func:`wave_front` of ``traj``
+    (the case file stores both too).
+    """
     nan = math.nan
     t = traj.time
     y_tip = traj.position[:, -1, 1]
@@ -132,7 +143,7 @@ def compute(case: Case, traj: Trajectory, energy: dict[str, np.ndarray]) -> dict
         "rebound_height": ph["y_tip_apex"] - y_min,
         # the unfolding: up to the whip, or the fall if the tip never turned 45 degrees
         **buckling.measure(t, traj.position, np.fmin(ph["t_whip_start"], t_fall)),
-        **_wave_speeds(case, traj),
+        **_wave_speeds(case, traj, front),
         "dissipated_fraction": w_fall / released if fell and released > 0 else nan,
         "energy_error": float(closure.max() / released) if released > 0 else nan,
     }

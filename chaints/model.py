@@ -116,6 +116,14 @@ def _power_law(z, n, eps):
     return z * r ** (0.5 * (n - 1.0)), r ** (0.5 * (n - 3.0)) * (n * z * z + eps * eps)
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _axial_force(l, ldot, p):
+    """Axial force N = N_c(l) + k_d S_n(ldot / v_ref) of an element (eqs. 10-16), tension > 0."""
+    nc, _ = _axial_elastic(l, p)
+    sd, _ = _power_law(ldot / p[P_VREF], p[P_N], p[P_EPS])
+    return nc + p[P_KD] * sd
+
+
 # --------------------------------------------------------------------------
 # Geometry of one element and one bend (inlined into the kernels)
 
@@ -167,17 +175,14 @@ def internal_forces(X, V, p, f):
     """Axial (eqs. 10-16) and bending (eqs. 17-22) nodal forces into ``f`` (overwritten)."""
     ne = X.shape[0] - 1
     f[:] = 0.0
-    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
     for e in range(ne):
         l, tx, ty, _, _, ldot = _element(X, V, e)
-        nc, _ = _axial_elastic(l, p)
-        sd, _ = _power_law(ldot / vref, nexp, eps)
-        N = nc + kd * sd
+        N = _axial_force(l, ldot, p)
         f[e, 0] += N * tx
         f[e, 1] += N * ty
         f[e + 1, 0] -= N * tx
         f[e + 1, 1] -= N * ty
-    cc, cd, omref = p[P_CC], p[P_CD], p[P_OMREF]
+    cc, cd, omref, nexp, eps = p[P_CC], p[P_CD], p[P_OMREF], p[P_N], p[P_EPS]
     for i in range(1, ne):
         theta, thdot, _, _, _, _, _, _, gax, gay, gbx, gby = _bend(X, V, i)
         gix, giy = -(gax + gbx), -(gay + gby)
@@ -473,13 +478,10 @@ def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict
 
 @numba.njit(cache=True, error_model="numpy")
 def _tensions(X, V, p, out):
-    kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
     for k in range(X.shape[0]):
         for e in range(X.shape[1] - 1):
             l, _, _, _, _, ldot = _element(X[k], V[k], e)
-            nc, _ = _axial_elastic(l, p)
-            sd, _ = _power_law(ldot / vref, nexp, eps)
-            out[k, e] = nc + kd * sd
+            out[k, e] = _axial_force(l, ldot, p)
 
 
 def element_tension(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:

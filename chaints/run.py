@@ -65,7 +65,8 @@ def run_case(
         solver.update(traj.solver)
         status, reason = traj.status, traj.reason
         energy = metrics.frame_energies(case, traj)
-        values = metrics.compute(case, traj, energy)
+        front = metrics.wave_front(traj)
+        values = metrics.compute(case, traj, energy, front)
         arrays = {
             "t": traj.time,
             "nodes/position": traj.position,
@@ -76,7 +77,7 @@ def run_case(
             "support/force": traj.support_force,
             **{f"energy/{k}": v for k, v in energy.items()},
             "elements/tension": traj.tension,
-            "wave/front": metrics.wave_front(traj)[0],
+            "wave/front": front[0],
         }
         notes = metrics.notes(traj)
     except EquilibriumError as err:
@@ -101,21 +102,13 @@ def run_case(
             effective=case.model_params(),
             notes=notes,
         )
-    series = {}
-    if arrays:
-        force = arrays["support/force"]
-        series = {
-            "time": arrays["t"],
-            "tip_y": arrays["tip/position"][:, 1],
-            "support_tension": np.hypot(force[:, 0], force[:, 1]),
-        }
     return CaseResult(
         status=status,
         reason=reason,
         metrics=values,
         solver=solver,
         path=path,
-        series=series,
+        series=casefile.series(arrays) if arrays else {},
         notes=notes,
     )
 
