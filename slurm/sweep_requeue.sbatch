@@ -68,7 +68,10 @@ terminated=""
 signalled=""
 requeue() {  # $1: why
     chaints_log "$run: $1: requeueing the job"
-    if scontrol requeue "$SLURM_JOB_ID"; then
+    # Slurm answers a requeue by sending SIGTERM to every process of the job,
+    # scontrol too, often before it has returned: ignored in scontrol (SIG_IGN
+    # survives exec), it reports the requeue it made instead of dying with 143
+    if (trap '' TERM && exec scontrol requeue "$SLURM_JOB_ID"); then
         requeued=1  # Slurm now ends this run (SIGTERM to srun's ranks and to this script)
     else
         chaints_log "$run: scontrol requeue failed"
