@@ -9,11 +9,14 @@ The public API, for scripts and notebooks (the model: docs/model.md)::
     sweep = chaints.run_study(study)                          # collective over MPI.COMM_WORLD
     ds = chaints.open_study(sweep.dataset)                    # xarray.Dataset
     tree = chaints.open_case("t2.h5")                         # xarray.DataTree
+    fit = chaints.run_fit(chaints.load_fit("studies/fit_synthetic.yaml"))  # collective
+    print(fit.parameters, fit.sigma)                          # docs/fit.md
 
 ``Case``, ``load_case`` and ``load_study`` need no PETSc; ``run_case`` and
 ``run_study`` import the PETSc layer on first use (start PETSc with options
 first with :func:`chaints.options.init` if you need start-up options), and
-``open_study``, ``open_case`` import xarray on first use.
+``open_study``, ``open_case`` import xarray on first use; ``load_fit`` needs no
+PETSc, ``run_fit`` imports it like ``run_study``.
 """
 
 from __future__ import annotations
@@ -35,19 +38,25 @@ _LAZY = {
     "SweepResult": ".sweep",
     "open_study": ".readers",
     "open_case": ".readers",
+    "load_fit": ".fitspec",
+    "run_fit": ".fit",
+    "FitResult": ".fit",
 }
 
 __all__ = [
     "Case",
     "CaseResult",
+    "FitResult",
     "InputError",
     "SweepResult",
     "__version__",
     "load_case",
+    "load_fit",
     "load_study",
     "open_case",
     "open_study",
     "run_case",
+    "run_fit",
     "run_study",
 ]
 

@@ -118,7 +118,8 @@ def _add_plot(sub) -> None:
         help="figures from case files or a sweep dataset",
         description="Make one figure. KIND: sequence, kinematics, freefall, support, energy, "
         "phases, wave (case files .h5), map, convergence (a sweep dataset .nc), animate "
-        "(one case file; GIF, or MP4 with ffmpeg). freefall also takes a dataset.",
+        "(one case file; GIF, or MP4 with ffmpeg), fit (a fit's output folder or its fit.nc). "
+        "freefall also takes a dataset.",
     )
     p.add_argument("kind", help="figure kind")
     p.add_argument(
@@ -128,7 +129,8 @@ def _add_plot(sub) -> None:
         "-o",
         "--output",
         type=Path,
-        help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate)",
+        help="output file (default: <first input stem>_<kind>.png next to it; .gif for animate; "
+        "fit of a folder: FOLDER/fit.png)",
     )
     p.add_argument("--label", action="append", help="legend label per input (repeat, in order)")
     g = p.add_argument_group("sequence, wave")
@@ -324,12 +326,60 @@ def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
+def _add_fit(sub) -> None:
+    p = sub.add_parser(
+        "fit",
+        help="fit model parameters to a filmed tip track (PETSc TAO; MPI: mpiexec -n N)",
+        description="Least-squares fit of the fit file's parameters to its tip track: a "
+        "Latin-hypercube start, then PETSc TAO (POUNDERS by default; -tao_type brgn and "
+        "other TAO options may follow, as may TS options for the runs), then the "
+        "uncertainties from the Jacobian. Writes OUT/fit.nc and OUT/best.h5.",
+    )
+    p.add_argument("fit", type=Path, help="fit file (YAML)")
+    p.add_argument(
+        "-o", "--output", type=Path, help="output folder (default: the fit file's 'output')"
+    )
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def _cmd_fit(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    init(petsc_args)
+    from mpi4py import MPI
+
+    from .fit import run_fit
+
+    res = run_fit(args.fit, petsc_args=petsc_args, output=args.output, progress=not args.json)
+    if MPI.COMM_WORLD.Get_rank() == 0:
+        if args.json:
+            print(json.dumps(res.summary(), default=_json_default))
+        else:
+            print(_fit_summary(res))
+    return EXIT_OK if res.converged else EXIT_FAILED
+
+
+def _fit_summary(res) -> str:
+    lines = [
+        f"fit: {res.status} after {res.evaluations} runs ({res.failed} failed), "
+        f"{res.iterations} TAO iterations of {res.tao_type}, {res.wall:.1f} s"
+    ]
+    width = max(len(n) for n in res.parameters)
+    for name, value in res.parameters.items():
+        lines.append(f"  {name:<{width}} = {value:.6g} +- {res.sigma[name]:.2g}")
+    lines.append(f"cost {res.cost:.6g}, reduced chi2 {res.chi2_reduced:.4g}")
+    lines += [f"note: {note}" for note in res.notes]
+    lines.append(f"report: {res.report}")
+    if res.case_file is not None:
+        lines.append(f"best-fit case: {res.case_file}")
+    return "\n".join(lines)
+
+
 COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "run": (_add_run, _cmd_run),
     "plot": (_add_plot, _cmd_plot),
     "sweep": (_add_sweep, _cmd_sweep),
     "merge": (_add_merge, _cmd_merge),
     "status": (_add_status, _cmd_status),
+    "fit": (_add_fit, _cmd_fit),
 }
 
 

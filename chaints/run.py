@@ -31,7 +31,9 @@ class CaseResult:
     ``notes`` say which phases the run did not reach (their metrics are NaN).
     ``series`` holds the frame times and the tip height and support tension
     at them (``time``, ``tip_y``, ``support_tension``), the time series a
-    sweep's dataset carries; empty when the run produced no frames.
+    sweep's dataset carries; ``tip`` the tip's frames (``t``, ``position``,
+    ``velocity``, shape (frames, 2)) that a fit compares with a film. Both
+    are empty when the run produced no frames.
     """
 
     status: str
@@ -41,6 +43,7 @@ class CaseResult:
     path: Path | None = None
     notes: list[str] = field(default_factory=list)
     series: dict[str, np.ndarray] = field(default_factory=dict)
+    tip: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def run_case(
@@ -109,6 +112,9 @@ def run_case(
         solver=solver,
         path=path,
         series=casefile.series(arrays) if arrays else {},
+        tip={k: arrays[f"tip/{k}"] for k in ("position", "velocity")} | {"t": arrays["t"]}
+        if arrays
+        else {},
         notes=notes,
     )
 

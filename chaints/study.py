@@ -252,7 +252,7 @@ def parse_slice(text: str) -> tuple[int, int]:
 # ---------------------------------------------------------------- validation
 
 
-def _kind(key: str) -> str:
+def key_kind(key: str) -> str:
     """The type of a case key: "int", "str" or "float" (every other key; ``petsc`` too)."""
     ann = Case.model_fields[key].annotation
     if get_origin(ann) in (Union, UnionType):  # int | None: an int key that may be null
@@ -264,7 +264,7 @@ def _kind(key: str) -> str:
     return "float"
 
 
-def _is_number(v: Any) -> bool:
+def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
@@ -294,7 +294,7 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
                 )
         start, stop, num, log = spec["start"], spec["stop"], spec["num"], spec.get("log", False)
         for k, v in (("start", start), ("stop", stop)):
-            if not _is_number(v) or not math.isfinite(v):
+            if not is_number(v) or not math.isfinite(v):
                 raise InputError(
                     f"{where}.{k}: value {v!r} is not allowed: must be a finite number"
                 )
@@ -302,7 +302,7 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
             raise InputError(f"{where}.num: value {num!r} is not allowed: must be an integer >= 1")
         if not isinstance(log, bool):
             raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
-        if _kind(key) == "str":
+        if key_kind(key) == "str":
             raise InputError(f"{where}: a range is not allowed for a text key: give a list")
         if log:
             if start <= 0 or stop <= 0:
@@ -313,7 +313,7 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
             vals = np.geomspace(start, stop, num)
         else:
             vals = np.linspace(start, stop, num)
-        if _kind(key) == "int":
+        if key_kind(key) == "int":
             out = [int(round(v)) for v in vals]
             if len(set(out)) != len(out):
                 raise InputError(
@@ -362,29 +362,7 @@ def make_study(
     if not isinstance(title, str):
         raise InputError(f"{src}: title: value {title!r} is not allowed: must be text")
 
-    base = data.get("base", {})
-    if base is None:
-        base = {}
-    if isinstance(base, str):
-        base_path = base_dir / base
-        try:
-            base = read_yaml(base_path)
-        except InputError as err:
-            raise InputError(f"{src}: base: {err}") from None
-        if base is None:
-            base = {}
-        if not isinstance(base, Mapping):
-            raise InputError(
-                f"{src}: base file {base_path}: expected a mapping of case keys, "
-                f"got {type(base).__name__}"
-            )
-    elif not isinstance(base, Mapping):
-        raise InputError(
-            f"{src}: base: value {base!r} is not allowed: must be a case mapping "
-            "or the path of a case file"
-        )
-    base = dict(base)
-    make_case(base, source=f"{src}: base")
+    base = base_mapping(src, data.get("base"), base_dir)
 
     sample = None
     if "sample" in data:
@@ -420,10 +398,7 @@ def make_study(
 
     metadata = _metadata(src, data.get("metadata"))
 
-    out = output if output is not None else data.get("output", name)
-    if not isinstance(out, (str, Path)) or not str(out):
-        raise InputError(f"{src}: output: value {out!r} is not allowed: must be a folder path")
-    out = Path(out) if output is not None else base_dir / out
+    out = output_folder(src, data.get("output", name), base_dir, output)
 
     study = Study(
         name=name,
@@ -439,6 +414,46 @@ def make_study(
     )
     _expand(study, raw)
     return study
+
+
+def output_folder(src: str, given: Any, base_dir: Path, override: str | Path | None) -> Path:
+    """A file's ``output:`` folder (from ``base_dir``), unless the command line's ``override``."""
+    if override is not None:
+        return Path(override)
+    if not isinstance(given, (str, Path)) or not str(given):
+        raise InputError(f"{src}: output: value {given!r} is not allowed: must be a folder path")
+    return base_dir / given
+
+
+def base_mapping(src: str, base: Any, base_dir: Path) -> dict[str, Any]:
+    """A file's ``base:`` (a case mapping, or a case file's path from ``base_dir``), validated.
+
+    Study files and fit files share it; the mapping is returned, not the case,
+    so that the file's own keys can still be applied over it.
+    """
+    if base is None:
+        base = {}
+    if isinstance(base, str):
+        base_path = base_dir / base
+        try:
+            base = read_yaml(base_path)
+        except InputError as err:
+            raise InputError(f"{src}: base: {err}") from None
+        if base is None:
+            base = {}
+        if not isinstance(base, Mapping):
+            raise InputError(
+                f"{src}: base file {base_path}: expected a mapping of case keys, "
+                f"got {type(base).__name__}"
+            )
+    elif not isinstance(base, Mapping):
+        raise InputError(
+            f"{src}: base: value {base!r} is not allowed: must be a case mapping "
+            "or the path of a case file"
+        )
+    base = dict(base)
+    make_case(base, source=f"{src}: base")
+    return base
 
 
 def _sweep_values(src: str, spec: Any) -> dict[str, list[Any]]:
@@ -526,7 +541,7 @@ def _sample_spec(src: str, spec: Any) -> dict[str, Any]:
 
 def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
     """One ``{min, max[, log]}`` of a sample, validated: {"min", "max", "log"}."""
-    numeric = [k for k in Case.model_fields if k not in NOT_SWEEPABLE and _kind(k) != "str"]
+    numeric = [k for k in Case.model_fields if k not in NOT_SWEEPABLE and key_kind(k) != "str"]
     if key not in Case.model_fields:
         raise InputError(
             f"{where}.ranges: unknown case key '{key}'; allowed (numeric keys): "
@@ -537,7 +552,15 @@ def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
             f"{where}.ranges: key '{key}' cannot be sampled (not a number); allowed "
             "(numeric keys): " + ", ".join(numeric) + f"; sweep {key} with a list instead"
         )
-    where = f"{where}.ranges.{key}"
+    return parse_range(f"{where}.ranges.{key}", spec, integer=key_kind(key) == "int", key=key)
+
+
+def parse_range(where: str, spec: Any, *, integer: bool = False, key: str = "") -> dict[str, Any]:
+    """A ``{min, max[, log]}`` mapping at ``where``, validated: {"min", "max", "log"}.
+
+    ``integer`` ranges (of the integer case key ``key``) need integer bounds.
+    Sampled designs (``sample: ranges``) and fit files (``fit:``) share it.
+    """
     if not isinstance(spec, Mapping):
         raise InputError(
             f"{where}: value {spec!r} is not allowed: must be {{min, max}} with optional log: true"
@@ -545,7 +568,6 @@ def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
     extra = [k for k in spec if k not in SAMPLE_RANGE_KEYS]
     if extra:
         raise InputError(f"{where}: unknown range key '{extra[0]}'; allowed: min, max, log")
-    integer = _kind(key) == "int"
     for k in ("min", "max"):
         if k not in spec:
             raise InputError(
@@ -553,7 +575,7 @@ def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
                 "a range is {min, max} with optional log: true"
             )
         v = spec[k]
-        if not _is_number(v) or not math.isfinite(v):
+        if not is_number(v) or not math.isfinite(v):
             raise InputError(f"{where}.{k}: value {v!r} is not allowed: must be a finite number")
         if integer and not isinstance(v, int):
             raise InputError(
@@ -598,7 +620,7 @@ def sample_values(sample: Mapping[str, Any]) -> dict[str, list[Any]]:
     u = unit_sample(sample["method"], sample["n"], len(ranges), sample["seed"], sample["scramble"])
     out: dict[str, list[Any]] = {}
     for j, (key, r) in enumerate(ranges.items()):
-        integer = _kind(key) == "int"
+        integer = key_kind(key) == "int"
         lo, hi = (r["min"] - 0.5, r["max"] + 0.5) if integer else (r["min"], r["max"])
         if r["log"]:
             a, b = math.log(lo), math.log(hi)

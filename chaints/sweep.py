@@ -239,7 +239,7 @@ def _run(
 ) -> SweepResult:
     size = comm.Get_size()
     try:
-        _warm_up(comm)
+        warm_up_ranks(comm)
         todo, results = _plan(study, part, restart, slice_spec, comm)
         t0 = time.perf_counter()
         records = _execute(study, todo, petsc_args, comm, progress)
@@ -263,7 +263,7 @@ def _run(
         raise  # not reached
 
 
-def _warm_up(comm: MPI.Comm) -> None:
+def warm_up_ranks(comm: MPI.Comm) -> None:
     """numba's cache: the kernels compiled once on rank 0, then loaded by the others.
 
     The queue starts once every rank is ready: otherwise rank 0 takes the

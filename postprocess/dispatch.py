@@ -13,7 +13,13 @@ wave       one case file          wave space-time map, front; the buckle
 map        one sweep dataset      a metric over two swept keys
 convergence one sweep dataset     a metric against n_elements
 animate    one case file          GIF (or MP4 with ffmpeg) + poster PNG
+fit        a fit's folder or its  the fit against the film, residuals,
+           fit.nc                 the cost of every run
 ========== ====================== ======================================
+
+The default output is ``<first input stem>_<kind><suffix>`` next to the first
+input; a folder given to ``fit`` (the output folder of ``chaints fit``) gets
+``<folder>/fit.png``.
 """
 
 from __future__ import annotations
@@ -27,7 +33,8 @@ from chaints.errors import InputError
 
 from . import io
 
-# kind -> (module, what the inputs must be: 'case', 'cases', 'dataset', 'any', default suffix)
+# kind -> (module, what the inputs must be: 'case', 'cases', 'dataset', 'any' or 'fit' (one
+# fit's output folder or its report), default suffix)
 KINDS: dict[str, tuple[str, str, str]] = {
     "sequence": ("sequence", "case", ".png"),
     "kinematics": ("kinematics", "cases", ".png"),
@@ -39,12 +46,16 @@ KINDS: dict[str, tuple[str, str, str]] = {
     "map": ("maps", "dataset", ".png"),
     "convergence": ("maps", "dataset", ".png"),
     "animate": ("animate", "case", ".gif"),
+    "fit": ("fit", "fit", ".png"),
 }
 
 
 def default_output(kind: str, inputs: Sequence[str | Path]) -> Path:
-    """``<first input stem>_<kind><suffix>`` next to the first input."""
+    """``<first input stem>_<kind><suffix>`` next to the first input; for a folder
+    (``fit``'s input) ``<folder>/<kind><suffix>`` inside it."""
     first = Path(inputs[0])
+    if KINDS[kind][1] == "fit" and first.is_dir():
+        return first / f"{kind}{KINDS[kind][2]}"
     return first.with_name(f"{first.stem}_{kind}{KINDS[kind][2]}")
 
 
@@ -69,6 +80,16 @@ def make(
     inputs = [Path(p) for p in inputs]
     out = Path(output) if output else default_output(kind, inputs)
     options = {k: v for k, v in options.items() if v is not None}
+    if needs == "fit":
+        if len(inputs) != 1:
+            raise InputError(
+                f"plot {kind}: takes one fit's output folder or its fit.nc, "
+                f"got {len(inputs)} inputs"
+            )
+        if labels and len(labels) != 1:
+            raise InputError(f"--label given {len(labels)} times for 1 input")
+        title = labels[0] if labels else None
+        return [module.plot(inputs[0], out, title=title, **options)]
     kinds = [io.kind_of(p) for p in inputs]  # raises for missing/unreadable files
 
     if needs in ("case", "dataset") and len(inputs) != 1:

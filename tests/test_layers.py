@@ -24,10 +24,30 @@ LAYERS = {
         "options",
     ],
     "schema": ["case", "study"],
-    "numerics": ["model", "state", "wave", "buckling", "metrics", "recorder", "events"],
-    "files": ["casefile", "ledger", "store", "dataset", "readers", "progress", "status"],
+    "numerics": [
+        "model",
+        "state",
+        "wave",
+        "buckling",
+        "metrics",
+        "recorder",
+        "events",
+        "track",
+        "uncertainty",
+    ],
+    "files": [
+        "casefile",
+        "ledger",
+        "store",
+        "dataset",
+        "readers",
+        "progress",
+        "status",
+        "fitspec",
+        "fitreport",
+    ],
     "petsc": ["reasons", "equilibrium", "problem", "run"],
-    "parallel": ["batchjob", "queue", "sweep"],
+    "parallel": ["batchjob", "queue", "sweep", "fit"],
     "command": ["cli"],
 }
 LEVEL = {mod: i for i, mods in enumerate(LAYERS.values()) for mod in mods}
@@ -93,6 +113,7 @@ def test_files_study_dataset_and_figures_need_no_petsc():
         "postprocess.animate",
         "postprocess.phases",
         "postprocess.wave",
+        "postprocess.fit",
     ]
     code = (
         "import importlib, sys\n"

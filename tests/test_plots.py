@@ -39,6 +39,7 @@ from chaints.errors import InputError
 from chaints.wave import arc_from_tip, turn_rate
 from postprocess import (
     energy,
+    fit,
     freefall,
     io,
     kinematics,
@@ -1276,3 +1277,175 @@ def test_animate_end_to_end(smoke, saved, tmp_path):
         ln for ln in saved[0].axes[0].lines if len(ln.get_xdata()) == a["nodes/position"].shape[1]
     ]
     assert_array_equal(xy(chain), a["nodes/position"][i])
+
+
+# ------------------------------------------------------------------ fit (a fit's report)
+
+FIT_PARAMETERS = {
+    "c_d": {"min": 1e-5, "max": 1e-3, "log": True},
+    "t_offset": {"min": -0.005, "max": 0.005},
+}
+#: (stage, status, unit coordinates) of the runs of the synthetic fit; run 3 failed
+FIT_RUNS = [
+    ("design", "ok", (0.2, 0.3)),
+    ("design", "ok", (0.8, 0.6)),
+    ("tao", "ok", (0.5, 0.5)),
+    ("tao", "failed", (0.9, 0.1)),
+    ("derivative", "ok", (0.501, 0.5)),
+    ("jacobian", "ok", (0.5, 0.5)),
+]
+
+
+def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3):
+    """A fit's output folder with a synthetic report (``chaints.fitreport.write``): a
+    parabolic fall filmed at 21 frames, six runs (one failed), the last one the best."""
+    from types import SimpleNamespace
+
+    from chaints import fitreport, fitspec
+    from chaints.track import Track
+
+    folder.mkdir(parents=True, exist_ok=True)
+    t = np.linspace(0.0, 0.1, 21)
+    track = Track(t=t, y=-4.9 * t**2, x=0.045 + 0.1 * t if with_x else None)
+    fitspec.write_track(folder / "track.csv", track)
+    data = {"track": "track.csv", "fit": FIT_PARAMETERS}
+    if sigma is not None:
+        data["sigma"] = sigma
+    spec = fitspec.make_fit(data, base_dir=folder)
+    m = len(t) * len(track.components)
+    rng = np.random.default_rng(1)
+    history = []
+    for i, (stage, status, u) in enumerate(FIT_RUNS):
+        miss = 10.0 if status == "failed" else 1e-3 * (1 + abs(i - 5)) * rng.standard_normal(m)
+        r = np.full(m, 1.0) * miss / spec.scale
+        history.append(
+            SimpleNamespace(
+                index=i,
+                stage=stage,
+                u=np.array(u),
+                values=spec.values(u),
+                status=status,
+                reason="diverged" if status == "failed" else "",
+                cost=0.5 * float(r @ r),
+                residual=r,
+                wall=1.0,
+            )
+        )
+    k = len(spec.names)
+    cov = np.diag([1e-12, 4e-8])
+    fitreport.write(
+        folder / "fit.nc",
+        spec,
+        history=history,
+        best=history[-1],
+        jacobian=np.ones((m, k)),
+        covariance=cov,
+        correlation=np.eye(k),
+        status="CONVERGED_GRTOL",
+        tao_type="pounders",
+        iterations=5,
+        wall=1.0,
+    )
+    with xr.open_dataset(folder / "fit.nc") as ds:
+        return ds.load()
+
+
+def test_fit_figure_through_the_command_from_the_folder(tmp_path, saved, capsys):
+    folder = tmp_path / "fit_out"
+    ds = fit_report(folder)
+    assert _plot("fit", folder) == 0
+    out = folder / "fit.png"
+    assert capsys.readouterr().out.strip() == f"written: {out}"
+    with Image.open(out) as im:
+        assert im.format == "PNG"
+    fig = saved[0]
+    ay, ax_, ar, ac = fig.axes  # y, x, residuals, cost
+    ms = ds["t"].values * 1e3
+    assert_line(labelled(ay)["best-fit model y"], ms, ds["model_y"].values)
+    assert_line(labelled(ay)["filmed tip y"], ms, ds["track_y"].values)
+    assert_line(labelled(ax_)["best-fit model x"], ms, ds["model_x"].values)
+    res = {ln.get_label().split(":")[0]: ln for ln in ar.lines if "rms" in ln.get_label()}
+    assert_line(res["y"], ms, ds["residual_y"].values * 1e3)
+    assert_line(res["x"], ms, ds["residual_x"].values * 1e3)
+    # the +-sigma band: sigma = 1 mm
+    (band,) = ar.patches
+    ys = band.get_patch_transform().transform(band.get_path().vertices)[:, 1]
+    assert_allclose([ys.min(), ys.max()], [-1.0, 1.0], rtol=1e-12)
+    # the cost panel: each ok run under its stage, the failed one a cross of its own
+    assert ac.get_yscale() == "log"
+    cost, stage = ds["cost"].values, ds["stage"].values
+    lines = labelled(ac)
+    failed = lines["failed"]
+    assert failed.get_marker() == "x" and failed.get_linestyle() == "None"
+    assert_line(failed, [3], [cost[3]])
+    for name in ("design", "tao", "derivative", "jacobian"):
+        idx = [i for i in range(len(cost)) if stage[i] == name and i != 3]
+        assert_line(lines[name], idx, cost[idx])
+    assert lines["failed"].get_color() not in {lines[n].get_color() for n in ("design", "tao")}
+    assert_line(lines["best"], [5], [cost[5]])
+    # the text: every parameter with its value, sigma and units, and the status
+    head = fig._suptitle.get_text()
+    assert "CONVERGED_GRTOL" in head and "pounders" in head and "1 failed" in head
+    c_d = float(ds["c_d_fit"])
+    units = io.units_text(ds["c_d_fit"].attrs["units"])
+    assert f"$c_d$ = ({c_d / 1e-4:.3f} ± 0.010)·10$^{{-4}}$ {units}," in head, head
+    assert "$t_{offset}$ = (0.0 ± 2.0)·10$^{-4}$ s" in head, head
+
+
+def test_fit_figure_without_x_from_the_report(tmp_path, saved, capsys):
+    ds = fit_report(tmp_path / "fit_out", with_x=False, sigma=None)
+    nc = tmp_path / "fit_out" / "fit.nc"
+    assert _plot("fit", nc) == 0
+    out = tmp_path / "fit_out" / "fit_fit.png"
+    assert capsys.readouterr().out.strip() == f"written: {out}" and out.is_file()
+    ay, ar, ac = saved[0].axes
+    assert_line(labelled(ay)["best-fit model y"], ds["t"].values * 1e3, ds["model_y"].values)
+    assert not ar.patches  # sigma estimated: no band
+    assert [ln.get_label().split(":")[0] for ln in ar.lines if "rms" in ln.get_label()] == ["y"]
+    assert "failed" in labelled(ac)
+    assert "σ estimated from the residuals" in saved[0]._suptitle.get_text()
+
+
+def test_fit_shades_the_best_runs_phases_on_film_time(tmp_path, saved):
+    folder = tmp_path / "fit_out"
+    ds = fit_report(folder)
+    m = synthetic.case_file(folder / "best.h5")
+    fig = fit.figure(fit.load(folder))
+    off = float(ds["t_offset_fit"])
+    ws, we = m.t_whip_start, m.t_whip_end
+    got = spans(fig.axes[0])
+    assert [c for *_, c in got] == [WHIPPING, REBOUNDING]
+    expected = (np.array([[ws, we], [we, m.time[-1]]]) + off) * 1e3
+    assert_allclose([s[:2] for s in got], expected, rtol=1e-12)
+
+
+def test_fit_offset_fixed_comes_from_the_definition(tmp_path):
+    fit_report(tmp_path / "f")
+    with xr.open_dataset(tmp_path / "f" / "fit.nc") as ds:
+        ds = ds.load()
+    ds = ds.drop_vars(["t_offset_fit"])
+    ds.attrs["fit_definition"] = '{"t_offset": 0.0125}'
+    assert fit.FitData(tmp_path / "f" / "fit.nc", ds).t_offset == 0.0125
+
+
+@pytest.mark.parametrize(
+    "value, sigma, text",
+    [
+        (7.912e-5, 1.23e-6, "(7.91 ± 0.12)·10$^{-5}$"),
+        (0.8123, 0.0234, "0.812 ± 0.023"),
+        (12.34, 4.5, "12.3 ± 4.5"),
+        (0.5, math.nan, "0.5 ± ?"),
+    ],
+)
+def test_fit_value_text(value, sigma, text):
+    assert fit.value_text(value, sigma) == text
+
+
+def test_fit_bad_inputs(capsys, tmp_path, one):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _one_line_error(capsys, "fit", empty, needle=f"{empty}: folder has no fit.nc")
+    _one_line_error(capsys, "fit", tmp_path / "nope", needle="no such file or folder")
+    _one_line_error(capsys, "fit", one[0], needle="is a case file")
+    _one_line_error(capsys, "fit", empty, empty, needle="takes one fit's output folder")
+    assert not (empty / "fit.png").exists()
