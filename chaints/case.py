@@ -22,6 +22,10 @@ from .yamlfile import read_yaml
 
 #: a frame at k / fps is written while k / fps <= t_end (1 + FRAME_TOLERANCE) (chaints.recorder)
 FRAME_TOLERANCE = 1e-12
+#: most frames a case may write (t_end fps + 1): each holds every node's state
+MAX_FRAMES = 10**6
+#: what an empty case file is told
+EMPTY_CASE = "empty case file: give at least one key, e.g. opening: 0.045"
 
 
 class Case(BaseModel):
@@ -38,7 +42,8 @@ class Case(BaseModel):
     vibrations; ``petsc: {ts_bdf_order: 2}`` damps them instead.
     """
 
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+    # allow_inf_nan=False: .inf and .nan are refused for every float key (and petsc: values)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
 
     length: float = Field(1.512, gt=0)
     mass: float = Field(0.031, gt=0)
@@ -75,6 +80,12 @@ class Case(BaseModel):
             raise ValueError(
                 f"opening: value {self.opening!r} is not allowed: "
                 f"must be in (0, length) = (0, {self.length!r}) m"
+            )
+        frames = math.floor(self.t_end * (1 + FRAME_TOLERANCE) * self.fps) + 1
+        if frames > MAX_FRAMES:
+            raise ValueError(
+                f"fps: value {self.fps!r} is not allowed: with t_end {self.t_end!r} s it makes "
+                f"{frames} frames, more than {MAX_FRAMES}: lower fps or t_end"
             )
         ref = self.reference_elements or self.n_elements
         l0 = self.length / ref
@@ -150,6 +161,16 @@ def _describe(err: Mapping[str, Any]) -> str:
     kind = err["type"]
     value = err.get("input")
     ctx = err.get("ctx") or {}
+    if err["loc"][:1] == ("petsc",) and len(err["loc"]) >= 2:
+        # a value of the petsc: mapping fails every member of its union: one rule for all
+        loc = f"petsc.{err['loc'][1]}"
+        return (
+            f"key '{loc}': value {value!r} is not allowed: must be text, an integer, "
+            "a finite number or true/false"
+        )
+    if kind == "finite_number":
+        finite = "must be a finite number (not .inf or .nan)"
+        return f"key '{loc}': value {value!r} is not allowed: {finite}"
     if kind == "extra_forbidden":
         return f"key '{loc}': unknown key (value {value!r}); allowed keys: " + ", ".join(
             Case.model_fields
@@ -187,8 +208,8 @@ def make_case(values: Mapping[str, Any], source: str = "case") -> Case:
 def load_case(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Case:
     """Read and validate a case file; ``overrides`` win over the file's keys."""
     values = read_yaml(path)
-    if values is None:
-        values = {}
+    if values is None or (isinstance(values, Mapping) and not values):
+        raise InputError(f"{path}: {EMPTY_CASE}")
     if not isinstance(values, Mapping):
         raise InputError(
             f"{path}: expected a mapping of keys to values, got {type(values).__name__}"

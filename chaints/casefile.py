@@ -10,14 +10,25 @@ variables with ``units`` and ``long_name`` in the groups ``/metrics``,
 attributes. The time coordinate is ``t``, not ``time``: CF tools take a
 coordinate named time for a calendar time.
 
-A file is written to a temporary name in the same folder and renamed into
-place after it is closed, so a file under its final name is always
-complete; ``/`` carries ``complete = 1`` as the last thing written. Layout 1
-files (plain HDF5, scalars as attributes) are still read.
+A file is built in memory, then written to a temporary name in the same
+folder and renamed into place after it is closed, so a file under its final
+name is always complete; ``/`` carries ``complete = 1`` as the last thing
+written. HDF5 itself never writes to the disk: a full or read-only disk is
+one :class:`chaints.atomicfile.WriteError` (``cannot write <file>: No space
+left on device``), never HDF5's error stack. Layout 1 files (plain HDF5,
+scalars as attributes) are still read.
+
+Every numeric array carries HDF5's Fletcher-32 checksum (chunked storage), so
+any HDF5 reader (h5py, netCDF-C, xarray) refuses damaged data rather than
+return it; :func:`damage` reads every array to find out (the 0-d scalars,
+the attributes and the two-string ``component`` coordinate, which HDF5 cannot
+filter, are not covered). Files written before the checksums are read as
+they are, and checked as far as their compression allows.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from collections.abc import Mapping
@@ -29,7 +40,7 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .atomicfile import atomic_path
+from .atomicfile import write_bytes
 from .provenance import history_line
 from .quantities import METRICS, PARAMETERS
 
@@ -95,7 +106,8 @@ def write(
     not reach) as its attribute; ``extra_attrs`` to the root's attributes.
     """
     path = Path(path)
-    with atomic_path(path) as tmp, h5netcdf.File(tmp, "w") as nc:
+    buf = io.BytesIO()
+    with h5netcdf.File(buf, "w") as nc:
         nc.attrs.update(
             {
                 "Conventions": CONVENTIONS,
@@ -118,7 +130,7 @@ def write(
         mg.attrs["notes"] = "\n".join(notes or [])
         nc.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
         nc.attrs["complete"] = 1
-    return path
+    return write_bytes(path, buf.getbuffer())
 
 
 def _title(params: Mapping[str, Any]) -> str:
@@ -130,7 +142,8 @@ def _write_arrays(nc: h5netcdf.File, arrays: Mapping[str, np.ndarray], ne: int) 
     frames = len(arrays["t"])
     nc.dimensions.update({"t": frames, "node": ne + 1, "element": ne, "component": 2})
     for dim, long_name in INDEX_COORDS.items():
-        v = nc.create_variable(dim, (dim,), "i4", data=np.arange(nc.dimensions[dim].size))
+        size = nc.dimensions[dim].size
+        v = nc.create_variable(dim, (dim,), "i4", data=np.arange(size), fletcher32=True)
         v.attrs.update({"long_name": long_name, "units": "1"})
     v = nc.create_variable(
         "component", ("component",), _STRING, data=np.array(["x", "y"], dtype=object)
@@ -140,7 +153,12 @@ def _write_arrays(nc: h5netcdf.File, arrays: Mapping[str, np.ndarray], ne: int) 
         units, long_name, dims = DATASETS[name]
         data = np.asarray(data, dtype=float)
         v = nc.create_variable(
-            name, dims, float, data=data, compression="gzip" if data.size > 4096 else None
+            name,
+            dims,
+            float,
+            data=data,
+            compression="gzip" if data.size > 4096 else None,
+            fletcher32=True,
         )
         v.attrs.update({"units": units, "long_name": long_name})
 
@@ -170,6 +188,90 @@ def complete_summary(path: str | Path) -> dict[str, Any] | None:
     except (OSError, KeyError, ValueError):
         return None
     return s if int(s["attrs"].get("complete", 0)) == 1 else None
+
+
+def damage(path: str | Path) -> str | None:
+    """Why the case file at ``path`` cannot be trusted, or None when it is intact.
+
+    Verifies the Fletcher-32 checksum of every stored chunk of every array
+    against the chunk's bytes as stored (:func:`fletcher32`; no inflating, so
+    a case file of NE = 100 takes milliseconds, README "Parameter studies").
+    Says "checksum" when a chunk fails it, "incomplete" when ``complete`` is
+    not 1, "unreadable: ..." when HDF5 cannot open the file or its
+    structure, "missing" when absent. Arrays without the checksum (files of
+    chaints before 0.4) cannot be verified and are taken as they are.
+    """
+    path = Path(path)
+    if not path.exists():
+        return "missing"
+    try:
+        with h5py.File(path, "r") as h5:
+            if _plain(h5.attrs.get("complete", 0)) != 1:
+                return "incomplete"
+            # the arrays by name: walking every object (the scalars too) costs more
+            names = (*DATASETS, *INDEX_COORDS, *_LAYOUT_1.values())
+            datasets = [h5[n] for n in names if n in h5 and _is_array(h5[n])]
+            chunks = []
+            for ds in datasets:
+                if ds.fletcher32:
+                    dcpl = ds.id.get_create_plist()
+                    filters = [dcpl.get_filter(i)[0] for i in range(dcpl.get_nfilters())]
+                    bit = 1 << filters.index(h5py.h5z.FILTER_FLETCHER32)  # set: chunk skipped it
+                    ds.id.chunk_iter(lambda info, bit=bit: chunks.append((bit, info)))
+            if "component" in h5 and [_plain(c) for c in h5["component"][()]] != ["x", "y"]:
+                return "unreadable data in /component"
+        with open(path, "rb") as fh:
+            data = fh.read()
+        for bit, info in chunks:
+            raw = memoryview(data)[info.byte_offset : info.byte_offset + info.size]
+            if len(raw) != info.size or (not info.filter_mask & bit and not fletcher32(raw)):
+                return "checksum"
+    except (OSError, ValueError, RuntimeError, KeyError) as err:
+        return f"unreadable: {_first_line(err)}"
+    return None
+
+
+def fletcher32(raw: bytes | memoryview) -> bool:
+    """True when the last 4 bytes of the stored chunk ``raw`` are the Fletcher-32 checksum
+    of the rest, as HDF5's filter computes it (16-bit big-endian words, sums modulo
+    65535, stored little-endian; also HDF5's old byte-swapped form)."""
+    if len(raw) < 4:
+        return False
+    body, stored = raw[:-4], int.from_bytes(raw[-4:], "little")
+    n = len(body)
+    words = np.frombuffer(body[: n - n % 2], dtype=">u2").astype(float)
+    if n % 2:
+        words = np.append(words, float(body[-1] << 8))
+    # sum1 = sum w_i, sum2 = sum (m - i) w_i, in blocks whose float sums stay exact (< 2**53)
+    sum1 = sum2 = 0
+    for start in range(0, words.size, _BLOCK):
+        w = words[start : start + _BLOCK]
+        s1 = int(w.sum())
+        s2 = w.size * s1 - int((_INDEX[: w.size] * w).sum())  # (BLAS dot: slower, threads)
+        sum2 += s2 + s1 * (words.size - start - w.size)
+        sum1 += s1
+    sum1, sum2 = sum1 % 65535, sum2 % 65535
+    for value in (stored, _swap16(stored)):  # HDF5 < 1.6.5 wrote the bytes of each half swapped
+        if (value & 0xFFFF) % 65535 == sum1 and (value >> 16) % 65535 == sum2:
+            return True
+    return False
+
+
+_BLOCK = 1 << 17  # words: 65535 * BLOCK**2 / 2 < 2**53
+_INDEX = np.arange(_BLOCK, dtype=float)
+
+
+def _swap16(value: int) -> int:
+    b = value.to_bytes(4, "little")
+    return int.from_bytes(bytes([b[1], b[0], b[3], b[2]]), "little")
+
+
+def _is_array(obj: Any) -> bool:
+    return isinstance(obj, h5py.Dataset) and obj.ndim > 0
+
+
+def _first_line(err: BaseException) -> str:
+    return (str(err).splitlines() or [type(err).__name__])[0]
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:

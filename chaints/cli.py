@@ -1,7 +1,9 @@
 """The ``chaints`` command: argument parsing and exit codes only.
 
 Exit status (:mod:`chaints.errors`): 0 success, 1 a simulation failed (reason
-printed), 2 bad input. Single-dash options (``-ts_type arkimex``) go to
+printed), 2 bad input; stopped by SIGINT, SIGTERM or SIGUSR1
+(:mod:`chaints.interrupt`): 128 + the signal (130, 143, 138), one line on
+stderr saying what was kept. Single-dash options (``-ts_type arkimex``) go to
 PETSc's options database. Each command imports the layer it drives when it
 runs: the PETSc layer must be imported after :func:`chaints.options.init`
 has put the options in place, and ``--help`` stays fast.
@@ -17,7 +19,17 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .errors import EXIT_FAILED, EXIT_INCOMPLETE, EXIT_INPUT, EXIT_OK, InputError
+from . import interrupt
+from .atomicfile import WriteError
+from .errors import (
+    EXIT_FAILED,
+    EXIT_INCOMPLETE,
+    EXIT_INPUT,
+    EXIT_OK,
+    InputError,
+    Interrupted,
+    OutputError,
+)
 from .options import init, split_petsc_args
 from .provenance import history_line
 
@@ -41,13 +53,21 @@ def _add_run(sub) -> None:
 
 def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     from .case import load_case
+    from .paths import check_output_path
 
     case = load_case(args.case)
+    out = check_output_path(args.output or args.case.with_suffix(".h5"))
     init(petsc_args)
     from .run import run_case
+    from .solvercheck import check_solver_options
 
-    out = args.output or args.case.with_suffix(".h5")
-    res = run_case(case, out)
+    check_solver_options(case, petsc_args)
+    with interrupt.handling():
+        res = run_case(case, out)
+    if res.status == "interrupted":
+        raise Interrupted(
+            interrupt.requested() or 2, f"{res.reason}: {args.case} not run, {out} not written"
+        )
     if args.json:
         print(
             json.dumps(
@@ -398,10 +418,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(ours)
     try:
         return COMMANDS[args.command][1](args, petsc_args)
+    except Interrupted as err:  # run, sweep, fit: they install the handlers
+        if err.message:
+            print(f"chaints: {err.message}", file=sys.stderr, flush=True)
+        return err.exit_status
     except InputError as err:
         if err.echo:
             print(f"chaints: error: {err}", file=sys.stderr)
         return EXIT_INPUT
+    except (OutputError, WriteError) as err:  # a full or read-only disk
+        if getattr(err, "echo", True):
+            print(f"chaints: error: {err}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

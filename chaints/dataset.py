@@ -27,6 +27,12 @@ The dataset ``<output>/<study name>.nc`` (netCDF-4):
 Only one case's trajectories are in memory at a time: the summary variables
 go through xarray, then the time series are appended case by case with
 netCDF4 into the temporary file, which is renamed into place at the end.
+
+Every numeric array variable carries HDF5's Fletcher-32 checksum (netCDF-C,
+h5py and xarray refuse damaged data); text variables and 0-d coordinates
+cannot. A case whose file is damaged (:class:`chaints.store.Results`) is
+``missing``, its reason says why. A disk that refuses the dataset is one
+:class:`chaints.atomicfile.WriteError`.
 """
 
 from __future__ import annotations
@@ -100,16 +106,27 @@ def build(
     memory does not grow with the number of cases.
     """
     out = Path(path) if path is not None else dataset_path(study)
-    results = Results(study)
+    results = Results(study, damaged_action="left out of the dataset (status missing)")
     found = {sc.index: results.lookup(sc) for sc in study.cases}
     times = frame_grid(study)
-    ds = _summary_dataset(study, found, times, history, petsc_options)
+    ds = _summary_dataset(study, found, times, history, petsc_options, results.damaged)
+    # a refused write (netCDF-C's "HDF error" included) is atomic_path's WriteError
     with atomic_path(out) as tmp:
-        # CF 2.5.1: no _FillValue on coordinates (xarray gives float variables one)
-        encoding = {k: {"_FillValue": None} for k in ds.coords}
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
         coordinates = " ".join(str(k) for k in ds.coords if k not in ds.dims)
         _append_series(tmp, study, results, found, times, coordinates)
+    return out
+
+
+def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
+    """Fletcher-32 on every numeric array variable (chunked); no _FillValue on coordinates
+    (CF 2.5.1; xarray gives float variables one)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, var in ds.variables.items():
+        enc: dict[str, Any] = {"_FillValue": None} if name in ds.coords else {}
+        if var.ndim and var.dtype.kind in "biuf":
+            enc["fletcher32"] = True
+        out[str(name)] = enc
     return out
 
 
@@ -149,9 +166,15 @@ def _series(
 
 
 def _summary_dataset(
-    study: Study, found: dict, times: np.ndarray, history: str, petsc_options: list[str] | None
+    study: Study,
+    found: dict,
+    times: np.ndarray,
+    history: str,
+    petsc_options: list[str] | None,
+    damaged: dict[int, str] | None = None,
 ) -> xr.Dataset:
-    """Every variable but the time series, with CF attributes."""
+    """Every variable but the time series, with CF attributes; ``damaged``: the reason
+    (by case index) of the cases whose file is damaged."""
     dims, shape, cases = study.dims, study.shape, study.cases
 
     def grid(fill, dtype):
@@ -166,6 +189,8 @@ def _summary_dataset(
         files[at] = case_path(study, sc).relative_to(study.output).as_posix()
         s = found[sc.index][1]
         if s is None:
+            if damaged and sc.index in damaged:
+                reason[at] = f"damaged case file ({damaged[sc.index]})"
             continue
         status[at], reason[at] = s["status"], s["reason"]
         for k in METRICS:
@@ -304,7 +329,14 @@ def _append_series(
         var = {}
         for name, (units, long_name) in SERIES.items():
             v = nc.createVariable(
-                name, "f8", dims, fill_value=np.nan, zlib=True, complevel=4, chunksizes=chunks
+                name,
+                "f8",
+                dims,
+                fill_value=np.nan,
+                zlib=True,
+                complevel=4,
+                fletcher32=True,
+                chunksizes=chunks,
             )
             v.units, v.long_name, v.comment = units, long_name, PADDING
             if coordinates:  # the scalar parameters apply to the series too (CF 5.7)

@@ -23,6 +23,10 @@ fit is the same on any number of ranks. A run that fails (TS divergence,
 ``max_steps``, ``max_wall``, an invalid parameter mix) costs as if the tip
 were :data:`FAILED_MISS` off at every frame, its reason kept in the report;
 the fit goes on.
+
+A signal (SIGINT, SIGTERM, SIGUSR1: :mod:`chaints.interrupt`) ends the fit
+once the model runs in flight have stopped (within a step): no report is
+written, and every rank raises :class:`~chaints.errors.Interrupted`.
 """
 
 from __future__ import annotations
@@ -37,12 +41,15 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import fitreport, options, uncertainty
-from .errors import InputError
+from . import fitreport, interrupt, options, uncertainty
+from .atomicfile import WriteError
+from .errors import InputError, Interrupted, OutputError
 from .fitreport import BEST_FILE, REPORT_FILE
 from .fitspec import FitSpec, load_fit
-from .queue import abort, run_queue
+from .queue import abort, agreed_stop, run_queue
 from .run import run_case, versions
+from .solvercheck import check_solver_options
+from .store import check_output
 from .study import unit_sample
 from .sweep import warm_up_ranks
 from .track import Track, residuals, tip_at
@@ -145,8 +152,11 @@ def evaluate(
     except InputError as err:
         status, reason = "failed", f"invalid case: {err}"
     else:
-        res = run_case(case, output)
-        status, reason = res.status, res.reason
+        try:
+            res = run_case(case, output)
+            status, reason = res.status, res.reason
+        except WriteError as err:  # the best-fit case file: the report says why it is missing
+            res, status, reason = None, "failed", str(err)
         if status == "ok":
             tip = res.tip
             got = residuals(
@@ -180,12 +190,19 @@ class Evaluator:
 
     Rank 0 calls :meth:`map`; the other ranks :meth:`serve` until rank 0
     calls :meth:`close`. Every run is kept (:attr:`history`, by index), and
-    a point asked for again (TAO does) is not run again.
+    a point asked for again (TAO does) is not run again. After a stop
+    request on any rank (:mod:`chaints.interrupt`) :attr:`stopped` holds its
+    signal on every rank, and :meth:`map` raises
+    :class:`~chaints.errors.Interrupted` on rank 0 (inside TAO, petsc4py
+    turns that into a ``PETSc.Error``: :func:`run_fit` looks at
+    :attr:`stopped`).
     """
 
     def __init__(self, spec: FitSpec, comm: MPI.Comm) -> None:
         self.spec = spec
         self.comm = comm
+        self.stopped = 0
+        self.runs = 0  # model runs completed (rank 0), an interrupted batch's included
         self.history: list[Evaluation] = []
         self._seen: dict[bytes, Evaluation] = {}
 
@@ -204,9 +221,14 @@ class Evaluator:
             else:
                 tasks.append((len(self.history) + len(tasks), stage, u, outputs.get(j), j))
         if tasks:
+            if self.stopped:
+                raise Interrupted(self.stopped)
             if self.comm.Get_size() > 1:
                 self.comm.bcast(tasks, root=0)
-            for ev, j in self._run(tasks):
+            ran = self._run(tasks)
+            if self.stopped:
+                raise Interrupted(self.stopped)
+            for ev, j in ran:
                 out[j] = ev
                 self.history.append(ev)
                 self._seen[ev.u.tobytes()] = ev
@@ -222,8 +244,11 @@ class Evaluator:
 
         def on_result(result: tuple[Evaluation, int]) -> None:
             done[result[0].index] = result
+            self.runs += result[0].status != "interrupted"
 
         run_queue(tasks, work, self.comm, on_result)
+        one = self.comm.Get_size() == 1
+        self.stopped = self.stopped or (interrupt.requested() if one else agreed_stop(self.comm))
         return [done[i] for i in sorted(done)]
 
     def serve(self) -> None:
@@ -249,9 +274,24 @@ def run_fit(
     Writes the report (:data:`REPORT_FILE`, :mod:`chaints.fitreport`) and the
     best-fit case file (:data:`BEST_FILE`) into the output folder. A bad fit
     file raises :class:`~chaints.errors.InputError` on every rank first.
+    SIGINT, SIGTERM and SIGUSR1 stop it (the handlers of
+    :func:`chaints.interrupt.handling`, from the main thread):
+    :class:`~chaints.errors.Interrupted` on every rank, nothing written.
     """
+    with interrupt.handling():
+        return _run_fit(spec, comm, petsc_args, output, progress)
+
+
+def _run_fit(
+    spec: FitSpec | str | Path,
+    comm: MPI.Comm | None,
+    petsc_args: list[str] | tuple[str, ...],
+    output: str | Path | None,
+    progress: bool,
+) -> FitResult:
     comm = (comm or MPI.COMM_WORLD).Dup()
     try:
+        options.init(list(petsc_args))
         payload: Any = None
         if comm.Get_rank() == 0:
             try:
@@ -259,6 +299,8 @@ def run_fit(
                     spec = load_fit(spec, output=output)
                 elif output is not None:
                     spec = dataclasses.replace(spec, output=Path(output))
+                check_output(spec.output)
+                check_solver_options(spec.base, petsc_args)
                 payload = ("ok", spec)
             except InputError as err:
                 payload = ("error", str(err))
@@ -266,20 +308,37 @@ def run_fit(
         if payload[0] == "error":
             raise InputError(payload[1], echo=comm.Get_rank() == 0)
         spec = payload[1]
-        options.init(list(petsc_args))
+        evaluator = Evaluator(spec, comm)
         try:
             warm_up_ranks(comm)
-            evaluator = Evaluator(spec, comm)
             result = None
             if comm.Get_rank() == 0:
                 try:
                     result = _fit(spec, evaluator, list(petsc_args), progress)
+                except WriteError as err:
+                    result = f"{err}: the fit's results were not written"
                 finally:
                     evaluator.close()
             else:
                 evaluator.serve()
-            return comm.bcast(result, root=0)
+            if evaluator.stopped:
+                raise Interrupted(evaluator.stopped)
+            result = comm.bcast(result, root=0)
+            if isinstance(result, str):  # the disk refused the report or the case file
+                raise OutputError(result, echo=comm.Get_rank() == 0)
+            return result
+        except OutputError:
+            raise
         except BaseException:
+            if evaluator.stopped:  # every rank knows: end without an abort
+                line = ""
+                if comm.Get_rank() == 0:
+                    line = (
+                        f"interrupted ({interrupt.name(evaluator.stopped)}): fit stopped after "
+                        f"{evaluator.runs} model runs; no report written; rerun the same "
+                        "command to fit again"
+                    )
+                raise Interrupted(evaluator.stopped, line) from None
             if comm.Get_size() == 1:
                 raise
             abort(comm, "fit")

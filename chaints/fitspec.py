@@ -41,7 +41,7 @@ from .errors import InputError
 from .quantities import MODEL_KEYS
 from .study import base_mapping, is_number, key_kind, output_folder, parse_range
 from .track import Track
-from .yamlfile import read_yaml
+from .yamlfile import read_yaml_text
 
 FIT_KEYS = ("title", "base", "track", "fit", "window", "sigma", "t_offset", "design", "output")
 OFFSET = "t_offset"
@@ -200,13 +200,9 @@ def write_track(path: str | Path, track: Track, comment: str = "") -> Path:
 def load_fit(path: str | Path, output: str | Path | None = None) -> FitSpec:
     """Read and validate a fit file and its track (nothing runs)."""
     path = Path(path)
+    data, text = read_yaml_text(path)
     return make_fit(
-        read_yaml(path),
-        source=str(path),
-        base_dir=path.parent,
-        name=path.stem,
-        text=path.read_text(),
-        output=output,
+        data, source=str(path), base_dir=path.parent, name=path.stem, text=text, output=output
     )
 
 

@@ -10,7 +10,10 @@ Each rank flushes its records every :data:`FLUSH_RECORDS` records or
 written atomically and never modified. A record is believed only while the
 case file still has that size and mtime (:meth:`Ledger.entry`): a replaced,
 recomputed or damaged file falls back to the file itself, and a record lost
-with a killed rank costs one file read, never a result.
+with a killed rank costs one file read, never a result. Damage that keeps
+size and mtime (bit rot) is the case file's checksums' to find
+(:class:`chaints.store.Results` verifies them behind every record it believes).
+A ledger file the disk refuses is :class:`chaints.atomicfile.WriteError`.
 """
 
 from __future__ import annotations

@@ -44,6 +44,9 @@ def init(petsc_args: Sequence[str] = ()) -> None:
     PETSc's signal handler is off (``-no_signal_handler``): it turned SIGTERM
     from ``scancel`` into an MPI_Abort that srun ignored for 30 s, and Python
     reports crashes itself (``faulthandler``, enabled by the command line).
+    PETSc's end-of-run list of unused options is off (``-options_left 0``):
+    :func:`chaints.solvercheck.check_solver_options` refuses them up front,
+    and the list would land in the middle of ``--json`` output.
     """
     import petsc4py
     from mpi4py import MPI  # noqa: F401
@@ -54,4 +57,4 @@ def init(petsc_args: Sequence[str] = ()) -> None:
 
             PETSc.Options().insertString(" ".join(petsc_args))
         return
-    petsc4py.init(["chaints", "-no_signal_handler", *petsc_args])
+    petsc4py.init(["chaints", "-no_signal_handler", "-options_left", "0", *petsc_args])

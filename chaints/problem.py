@@ -10,6 +10,13 @@ fixed once (exact preallocation) and each evaluation hands one value array.
 :func:`integrate` wires the problem, the :class:`~chaints.recorder.Recorder`
 (the TS monitor) and the :class:`~chaints.events.PhaseEvents` (TSEvent) to one
 TS, with the case's settings under the options database.
+
+A stop request (:mod:`chaints.interrupt`: SIGINT, SIGTERM, SIGUSR1) ends
+the TS at its next step (status ``"interrupted"``), as ``max_wall`` does:
+nothing is raised inside a PETSc callback, where petsc4py would turn it
+into a ``PETSc.Error``. Only a TS that takes no step for
+:data:`STOP_GRACE` seconds after the request (rejections) is stopped by
+raising from the IFunction, with the request still pending.
 """
 
 from __future__ import annotations
@@ -19,12 +26,16 @@ import time
 import numpy as np
 from petsc4py import PETSc
 
-from . import model, state
+from . import interrupt, model, state
 from .case import Case
+from .errors import Interrupted
 from .events import PhaseEvents
 from .reasons import SNES_REASONS, TS_REASONS
 from .recorder import Recorder
 from .trajectory import Trajectory
+
+#: seconds a stop request may wait for the next accepted step before the IFunction raises
+STOP_GRACE = 2.0
 
 
 class ChainProblem:
@@ -58,6 +69,8 @@ class ChainProblem:
 
     def ifunction(self, ts, t, U, Udot, F) -> None:
         self.n_function += 1
+        if interrupt.requested() and interrupt.pending_for() > STOP_GRACE:
+            raise Interrupted(interrupt.requested())  # no step for a while: stop anyway
         c = self.chain
         state.residual(
             U.getArray(readonly=True),
@@ -90,19 +103,24 @@ class ChainProblem:
 
 
 class WallLimit:
-    """TS post-step that ends the run once it has used ``max_wall`` seconds.
+    """TS post-step that ends the run once it has used ``max_wall`` seconds, or on a stop request.
 
     It stops the TS cleanly (CONVERGED_USER), so the frames so far are kept
-    and the case is recorded as failed with this reason.
+    and the case is recorded as failed with this reason; on a stop request
+    (:func:`chaints.interrupt.requested`) ``interrupted`` says at what time.
     """
 
     def __init__(self, max_wall: float | None) -> None:
         self.max_wall = max_wall
         self.start = time.perf_counter()
         self.reason = ""
+        self.interrupted = ""
 
     def __call__(self, ts: PETSc.TS) -> None:
-        if self.max_wall is not None and time.perf_counter() - self.start > self.max_wall:
+        if signum := interrupt.requested():
+            self.interrupted = f"{interrupt.name(signum)} at t = {ts.getTime():.6g} s"
+            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+        elif self.max_wall is not None and time.perf_counter() - self.start > self.max_wall:
             self.reason = f"max_wall {self.max_wall:g} s exceeded at t = {ts.getTime():.6g} s"
             ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
 
@@ -252,7 +270,9 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
 
 
 def _outcome(ts: PETSc.TS, wall: WallLimit) -> tuple[str, str]:
-    """("ok", "") or ("failed", why): PETSc's reasons, max_steps or max_wall."""
+    """("ok", ""), ("failed", why): PETSc's reasons, max_steps, max_wall; or "interrupted"."""
+    if wall.interrupted:
+        return "interrupted", f"interrupted ({wall.interrupted})"
     if wall.reason:
         return "failed", wall.reason
     code = ts.getConvergedReason()

@@ -15,6 +15,14 @@ rank 0 only coordinates: there a compute thread, which holds the GIL
 Python's switch interval. An exception on any rank ends every rank
 (``MPI_Abort``): no rank is ever left waiting.
 
+A stop request (:mod:`chaints.interrupt`: a signal on any rank) ends the
+queue without an abort: no task starts after it, each request carries the
+worker's own stop request to the coordinator (which then asks for a stop on
+rank 0 too), and the coordinator answers every request with an empty batch,
+so every rank leaves :func:`run_queue` once its task in flight has returned
+(the caller's work function ends that task early). :func:`agreed_stop` then
+tells every rank whether any rank was stopped.
+
 Nothing here knows what a task is: :mod:`chaints.sweep` passes case indices.
 The measurements behind the constants: benchmarks/README.md, "Task queue".
 """
@@ -28,7 +36,10 @@ import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 from mpi4py import MPI
+
+from . import interrupt
 
 TAG = 77
 POLL = 0.001  # seconds between the coordinator's probes while no request waits
@@ -117,7 +128,10 @@ def _serve(
     on_result: Callable[[Any], None],
     poll: float,
 ) -> None:
-    """Answer each request (a worker's last results) with its next batch; [] ends the worker."""
+    """Answer each request (a worker's last results) with its next batch; [] ends the worker.
+
+    After a stop request (here, or in a worker's request) every batch is [].
+    """
     status = MPI.Status()
     active = n_workers
     while active:
@@ -131,8 +145,10 @@ def _serve(
             continue
         start = time.perf_counter()
         src = status.Get_source()
-        results = comm.recv(source=src, tag=TAG)
-        batch = pending.take(batcher.size(pending.left()))
+        results, signum = comm.recv(source=src, tag=TAG)
+        if signum:
+            interrupt.request(signum)  # a worker was stopped: so is the whole queue
+        batch = [] if interrupt.requested() else pending.take(batcher.size(pending.left()))
         comm.send(batch, dest=src, tag=TAG)  # before on_result: the worker goes on meanwhile
         if not batch:
             active -= 1
@@ -166,11 +182,16 @@ def run_queue(
     Rank 0 computes tasks too if ``root_computes`` (default: on at most
     :data:`ROOT_COMPUTES_MAX` ranks) and MPI allows threads. At most
     ``max_batch`` tasks go out per request. On more than one rank, an
-    exception in ``work`` or ``on_result`` aborts every rank.
+    exception in ``work`` or ``on_result`` aborts every rank. A stop request
+    (:func:`chaints.interrupt.requested`) on any rank starts no more tasks:
+    every rank returns once its task in flight is done (see the module
+    docstring), with some tasks not run.
     """
     rank, size = comm.Get_rank(), comm.Get_size()
     if size == 1:
         for task in tasks:
+            if interrupt.requested():
+                return
             result = work(task)
             if result is not None:
                 on_result(result)
@@ -210,7 +231,7 @@ def run_queue(
     try:
         thread = threading.Thread(target=coordinator, name="chaints-coordinator", daemon=True)
         thread.start()
-        while batch := pending.take(1):
+        while not interrupt.requested() and (batch := pending.take(1)):
             report(_call(work, batch[0], comm))
         while thread.is_alive():
             thread.join(0.1)
@@ -221,14 +242,38 @@ def run_queue(
 
 
 def _worker(work: Callable[[Any], Any], comm: MPI.Comm) -> None:
-    """Ask rank 0 for tasks, with the results of the last ones, until it sends none."""
+    """Ask rank 0 for tasks, with the results of the last ones, until it sends none.
+
+    Each request carries this rank's stop request (a signal number, or 0);
+    after one, the rest of the batch is not started.
+    """
     results: list = []
     while True:
-        comm.send(results, dest=0, tag=TAG)
+        comm.send((results, interrupt.requested()), dest=0, tag=TAG)
         batch = comm.recv(source=0, tag=TAG)
         if not batch:
             return
-        results = [r for r in (_call(work, task, comm) for task in batch) if r is not None]
+        results = []
+        for task in batch:
+            if interrupt.requested():
+                break
+            r = _call(work, task, comm)
+            if r is not None:
+                results.append(r)
+
+
+def agreed_stop(comm: MPI.Comm) -> int:
+    """Collective: the signal of any rank's stop request (the largest), 0 when none has one.
+
+    Waits sleeping (like :func:`quiet_barrier`), so ranks still ending a task
+    cost the others no core.
+    """
+    mine = np.array([interrupt.requested()], dtype=np.int64)
+    out = np.zeros_like(mine)
+    req = comm.Iallreduce(mine, out, op=MPI.MAX)
+    while not req.Test():
+        time.sleep(0.01)
+    return int(out[0])
 
 
 def quiet_barrier(comm: MPI.Comm) -> None:

@@ -1,7 +1,10 @@
 """One case end to end: rest shape, release, metrics, case file.
 
 A simulation failure never raises: it comes back as ``status = "failed"``
-with a reason a user can act on, and the case file records it too.
+with a reason a user can act on, and the case file records it too. A case
+stopped by a signal (:mod:`chaints.interrupt`) comes back as
+``status = "interrupted"`` and writes nothing: it is not a result, and a
+rerun computes it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import petsc4py
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import __version__, casefile, metrics
+from . import __version__, casefile, interrupt, metrics
 from .case import Case
 from .equilibrium import EquilibriumError, solve_equilibrium
 from .problem import integrate
@@ -26,7 +29,7 @@ from .problem import integrate
 
 @dataclass
 class CaseResult:
-    """Outcome of one case: ``status`` is "ok" or "failed", ``reason`` says why.
+    """Outcome of one case: ``status`` is "ok", "failed" or "interrupted", ``reason`` says why.
 
     ``notes`` say which phases the run did not reach (their metrics are NaN).
     ``series`` holds the frame times and the tip height and support tension
@@ -54,6 +57,10 @@ def run_case(
     PETSc options must already be in the options database
     (:func:`chaints.options.init`); they apply to the TS, its SNES, KSP and PC.
     The case file records the software versions (:func:`versions`) too.
+    On a stop request the run ends at its next step and comes back
+    ``"interrupted"``, with nothing written; so does any error raised while
+    a stop request is pending (a KeyboardInterrupt inside a PETSc callback
+    surfaces as ``PETSc.Error``).
     """
     wall0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
@@ -61,12 +68,18 @@ def run_case(
     notes: list[str] = []
     values = metrics.undefined()
     try:
+        if interrupt.requested():
+            return _interrupted(solver, wall0)
         X0, eq = solve_equilibrium(case)
         solver["equilibrium_residual"] = eq["full"]["residual"]
         solver["equilibrium_method"] = "+".join(f"{k}:{v['method']}" for k, v in eq.items())
+        if interrupt.requested():
+            return _interrupted(solver, wall0)
         traj = integrate(case, X0)
         solver.update(traj.solver)
         status, reason = traj.status, traj.reason
+        if status == "interrupted":
+            return _interrupted(solver, wall0, reason)
         energy = metrics.frame_energies(case, traj)
         front = metrics.wave_front(traj)
         values = metrics.compute(case, traj, energy, front)
@@ -83,12 +96,15 @@ def run_case(
             "wave/front": front[0],
         }
         notes = metrics.notes(traj)
-    except EquilibriumError as err:
-        status, reason = "failed", f"equilibrium: {err}"
     except Exception as err:  # a failed case is recorded, never fatal to a sweep
-        status = "failed"
-        last = traceback.extract_tb(err.__traceback__)[-1]
-        reason = f"{type(err).__name__}: {err} ({Path(last.filename).name}:{last.lineno})"
+        if interrupt.requested():  # e.g. a KeyboardInterrupt come back as PETSc.Error
+            return _interrupted(solver, wall0)
+        if isinstance(err, EquilibriumError):
+            status, reason = "failed", f"equilibrium: {err}"
+        else:
+            status = "failed"
+            last = traceback.extract_tb(err.__traceback__)[-1]
+            reason = f"{type(err).__name__}: {err} ({Path(last.filename).name}:{last.lineno})"
     solver["wall_time"] = time.perf_counter() - wall0
     path = None
     if output is not None:
@@ -117,6 +133,13 @@ def run_case(
         else {},
         notes=notes,
     )
+
+
+def _interrupted(solver: dict[str, Any], wall0: float, reason: str = "") -> CaseResult:
+    """The result of a case stopped by a signal: nothing computed is kept, nothing written."""
+    solver["wall_time"] = time.perf_counter() - wall0
+    why = reason or f"interrupted ({interrupt.name(interrupt.requested())})"
+    return CaseResult(status="interrupted", reason=why, metrics=metrics.undefined(), solver=solver)
 
 
 def versions() -> dict[str, str]:

@@ -35,7 +35,7 @@ class StudyStatus:
 
 def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
     """Read ``study``'s output folder and count what is done and what is left."""
-    results = Results(study)
+    results = Results(study, damaged_action="not counted as done")
     ok = failed = 0
     done_seconds = 0.0
     samples: list[tuple[float, float]] = []

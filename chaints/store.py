@@ -12,25 +12,91 @@ Layout of ``<output>/``:
 
 A case is done when its file is complete and stores exactly this case's
 resolved parameters; failed cases are done too (their reason is in the
-file). :class:`Results` answers that from the ledger where it can and opens
-the case file only where it must. Nothing here runs a case.
+file). :class:`Results` answers that from the ledger where it can, and opens
+the case file where it must; either way it verifies the case file's
+checksums (:func:`chaints.casefile.damage`, milliseconds for NE = 100), and
+a damaged file is not done: one line says so and a sweep recomputes it.
+:func:`check_output` tells before any work whether the folder can take the
+study (:func:`estimate_bytes`). Nothing here runs a case.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import sys
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 from . import casefile
-from .atomicfile import atomic_path
+from .atomicfile import atomic_path, probe
 from .errors import InputError
 from .ledger import FOLDER, Entry, Ledger
 from .study import Study, StudyCase, case_json, from_definition, load_study
 
 STALE_AGE = 120.0  # seconds: a temporary case file untouched this long is a dead writer's
 STUDY_FILE = "study.json"
+CASE_OVERHEAD = 96 * 1024  # bytes a case file holds besides its arrays (scalars, attributes)
+RECORD_OVERHEAD = 2 * 1024  # bytes of a ledger record besides its series
+
+
+def check_output(folder: str | Path, need_bytes: int = 0) -> None:
+    """Raise :class:`InputError` (one line) unless ``folder`` can take ``need_bytes`` more.
+
+    The folder, or the nearest existing parent it would be created in (nothing
+    is created), must take a small file: one is written and removed, since
+    permissions do not stop root and a read-only mount shows only when written
+    to; and it must have ``need_bytes`` free (``shutil.disk_usage``).
+    """
+    folder = Path(folder)
+    where = folder
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    if not where.is_dir():
+        raise InputError(f"output folder {folder}: {where} is not a folder")
+    err = probe(where, size=4096)
+    if err is not None:
+        inside = "" if where == folder else f" (in {where})"
+        raise InputError(
+            f"output folder {folder}: cannot write there{inside}: {os.strerror(err.errno or 0)}"
+        )
+    free = shutil.disk_usage(where).free
+    if need_bytes > free:
+        raise InputError(
+            f"output folder {folder}: {_size(free)} free, the study needs about {_size(need_bytes)}"
+        )
+
+
+def estimate_bytes(study: Study, cases: Iterable[StudyCase] | None = None) -> int:
+    """Bytes that running ``cases`` (default: all) and building the dataset write, at most.
+
+    From each case's frame count (``t_end`` and ``fps``; a run stopped early
+    writes fewer) and ``n_elements``: the case file's arrays uncompressed (gzip
+    gains little on trajectories) and its ledger record, plus the dataset.
+    """
+    total = 0
+    for sc in study.cases if cases is None else cases:
+        frames = len(sc.case.frame_times())
+        ne = sc.case.n_elements
+        # nodes: position, velocity; elements: tension; t, tip (3 x 2), support (2), 5 energies,
+        # wave front
+        per_frame = 8 * (2 * 2 * (ne + 1) + ne + 1 + 6 + 2 + 5 + 1)
+        total += frames * per_frame + CASE_OVERHEAD + 3 * 8 * frames + RECORD_OVERHEAD
+    grids = {(sc.case.fps, sc.case.t_end): sc.case for sc in study.cases}
+    times = sum(len(c.frame_times()) for c in grids.values())  # >= the dataset's t
+    total += len(study.cases) * (2 * 8 * times + 1024) + CASE_OVERHEAD
+    return total
+
+
+def _size(n: float) -> str:
+    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n} bytes"
 
 
 def case_path(study: Study, sc: StudyCase) -> Path:
@@ -115,11 +181,30 @@ def read_study(output: str | Path, study_file: str | Path | None = None) -> Stud
 
 
 class Results:
-    """What a study's output folder holds for each case: from the ledger, else the case file."""
+    """What a study's output folder holds for each case: from the ledger, else the case file.
 
-    def __init__(self, study: Study) -> None:
+    With ``verify`` (the default) a case is done only when its case file also
+    passes :func:`chaints.casefile.damage`; a damaged one gets one line on
+    ``warn`` (``chaints: <file> is damaged (checksum): recomputing``, the last
+    word ``damaged_action``) and its reason in :attr:`damaged` (by case index).
+    Each case is looked up once: later calls give the first answer.
+    """
+
+    def __init__(
+        self,
+        study: Study,
+        *,
+        verify: bool = True,
+        damaged_action: str = "recomputing",
+        warn: Callable[[str], None] | None = None,
+    ) -> None:
         self.study = study
         self.ledger = Ledger(study.output / FOLDER)
+        self.verify = verify
+        self.damaged_action = damaged_action
+        self.warn = warn or _print_err
+        self.damaged: dict[int, str] = {}
+        self._found: dict[int, tuple[Entry | None, dict[str, Any] | None]] = {}
 
     def entry(self, sc: StudyCase) -> Entry | None:
         """The ledger's record of ``sc`` when it still describes the case file on disk."""
@@ -129,12 +214,26 @@ class Results:
         """(ledger entry or None, summary or None): where ``sc``'s result is, and what it says.
 
         The summary has status, reason, metrics, solver statistics and versions;
-        None when the case is not done.
+        None when the case is not done (its file damaged included).
         """
+        if sc.index not in self._found:
+            self._found[sc.index] = self._lookup(sc)
+        return self._found[sc.index]
+
+    def _lookup(self, sc: StudyCase) -> tuple[Entry | None, dict[str, Any] | None]:
+        path = case_path(self.study, sc)
         e = self.entry(sc)
-        if e is not None:
-            return e, self.ledger.summary(e)
-        return None, self._file_summary(sc)
+        found = (e, self.ledger.summary(e)) if e is not None else (None, self._file_summary(sc))
+        if found[1] is None and not path.exists():
+            return None, None
+        if found[1] is not None and not self.verify:
+            return found
+        reason = casefile.damage(path)
+        if reason is None:
+            return found
+        self.damaged[sc.index] = reason
+        self.warn(f"chaints: {path} is damaged ({reason}): {self.damaged_action}")
+        return None, None
 
     def summary(self, sc: StudyCase) -> dict[str, Any] | None:
         """What :meth:`lookup` says of ``sc`` (None when it is not done)."""
@@ -147,8 +246,12 @@ class Results:
         return {**s, "versions": s["attrs"]}
 
     def done(self, sc: StudyCase) -> bool:
-        """True when ``sc`` has a complete case file of exactly this case (ok or failed)."""
+        """True when ``sc`` has a complete, intact case file of exactly this case (ok or failed)."""
         return self.summary(sc) is not None
+
+
+def _print_err(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def clean_stale(study: Study, cases: list[StudyCase]) -> None:

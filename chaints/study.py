@@ -11,6 +11,7 @@ A study file (YAML) is a mapping::
     combine: product                     # (default) or zip
     output: n_sweep                      # folder (default: next to the study, named after it)
     metadata: {license: CC-BY-4.0}       # ACDD attributes of the dataset (optional, text)
+    max_cases: 1000000                   # (default) refuse a study of more cases than this
 
 or, instead of ``sweep`` (and without ``combine``), a sampled design::
 
@@ -55,9 +56,12 @@ import numpy as np
 
 from .case import Case, make_case
 from .errors import InputError
-from .yamlfile import read_yaml
+from .yamlfile import read_yaml, read_yaml_text
 
-STUDY_KEYS = ("title", "base", "sweep", "sample", "combine", "output", "metadata")
+STUDY_KEYS = ("title", "base", "sweep", "sample", "combine", "output", "metadata", "max_cases")
+#: most cases a study may expand into unless its file raises ``max_cases:``; checked before
+#: anything is expanded (a 10^7-case product took minutes and gigabytes to expand)
+MAX_CASES = 10**6
 #: ACDD 1.3 global attributes a study may give its dataset (``metadata:``); the dataset
 #: sets title, history, source, references, comment and date_created itself
 METADATA_KEYS = (
@@ -268,7 +272,7 @@ def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _values(src: str, key: str, spec: Any) -> list[Any]:
+def _values(src: str, key: str, spec: Any, max_cases: int = MAX_CASES) -> list[Any]:
     """The values of one swept key, from a list or a ``{start, stop, num[, log]}`` range."""
     where = f"{src}: sweep.{key}"
     if isinstance(spec, list):
@@ -300,6 +304,7 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
                 )
         if not isinstance(num, int) or isinstance(num, bool) or num < 1:
             raise InputError(f"{where}.num: value {num!r} is not allowed: must be an integer >= 1")
+        _check_count(src, max_cases, num, f"sweep.{key}.num = {num}")
         if not isinstance(log, bool):
             raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
         if key_kind(key) == "str":
@@ -331,8 +336,7 @@ def _values(src: str, key: str, spec: Any) -> list[Any]:
 def load_study(path: str | Path, output: str | Path | None = None) -> Study:
     """Read and validate a study file and expand it into cases (nothing runs)."""
     path = Path(path)
-    data = read_yaml(path)
-    text = path.read_text()
+    data, text = read_yaml_text(path)
     return make_study(
         data, source=str(path), base_dir=path.parent, name=path.stem, text=text, output=output
     )
@@ -363,6 +367,7 @@ def make_study(
         raise InputError(f"{src}: title: value {title!r} is not allowed: must be text")
 
     base = base_mapping(src, data.get("base"), base_dir)
+    max_cases = _max_cases(src, data.get("max_cases", MAX_CASES))
 
     sample = None
     if "sample" in data:
@@ -378,10 +383,11 @@ def make_study(
                 "remove combine"
             )
         sample = _sample_spec(src, data["sample"])
+        _check_count(src, max_cases, sample["n"], f"sample.n = {sample['n']}")
         raw = sample_values(sample)
         combine = "zip"
     else:
-        raw = _sweep_values(src, data.get("sweep"))
+        raw = _sweep_values(src, data.get("sweep"), max_cases)
         combine = data.get("combine", "product")
     if combine not in COMBINE:
         raise InputError(
@@ -395,6 +401,13 @@ def make_study(
                 f"{src}: combine: zip needs lists of equal length, got "
                 + ", ".join(f"{k}: {n}" for k, n in lengths.items())
             )
+        n = len(next(iter(raw.values())))
+        _check_count(src, max_cases, n, f"zip of {n} values")
+    else:
+        n = math.prod(len(v) for v in raw.values())
+        _check_count(
+            src, max_cases, n, "product " + " x ".join(f"{len(v)} {k}" for k, v in raw.items())
+        )
 
     metadata = _metadata(src, data.get("metadata"))
 
@@ -414,6 +427,25 @@ def make_study(
     )
     _expand(study, raw)
     return study
+
+
+def _max_cases(src: str, value: Any) -> int:
+    """The study's ``max_cases:`` (default :data:`MAX_CASES`): an integer >= 1."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise InputError(
+            f"{src}: max_cases: value {value!r} is not allowed: must be an integer >= 1 "
+            f"(default {MAX_CASES})"
+        )
+    return value
+
+
+def _check_count(src: str, max_cases: int, n: int, how: str) -> None:
+    """Refuse ``n`` cases (made as ``how`` says) above ``max_cases``, before any is expanded."""
+    if n > max_cases:
+        raise InputError(
+            f"{src}: the study makes {n} cases ({how}), more than max_cases = {max_cases}: "
+            f"make fewer cases, or raise the cap with max_cases: {n} in the study file"
+        )
 
 
 def output_folder(src: str, given: Any, base_dir: Path, override: str | Path | None) -> Path:
@@ -456,8 +488,11 @@ def base_mapping(src: str, base: Any, base_dir: Path) -> dict[str, Any]:
     return base
 
 
-def _sweep_values(src: str, spec: Any) -> dict[str, list[Any]]:
-    """The study's ``sweep:``: case key -> its values (:func:`_values`), in file order."""
+def _sweep_values(src: str, spec: Any, max_cases: int = MAX_CASES) -> dict[str, list[Any]]:
+    """The study's ``sweep:``: case key -> its values (:func:`_values`), in file order.
+
+    A range's ``num`` above ``max_cases`` is refused before its values are made.
+    """
     if not isinstance(spec, Mapping) or not spec:
         raise InputError(
             f"{src}: sweep: value {spec!r} is not allowed: must be a mapping "
@@ -476,7 +511,7 @@ def _sweep_values(src: str, spec: Any) -> dict[str, list[Any]]:
                 "options); sweep ts_type, rtol, atol or give PETSc options on "
                 "the command line"
             )
-    return {key: _values(src, key, v) for key, v in spec.items()}
+    return {key: _values(src, key, v, max_cases) for key, v in spec.items()}
 
 
 def _sample_spec(src: str, spec: Any) -> dict[str, Any]:

@@ -16,6 +16,13 @@ A failed simulation (TS divergence, SNES failure, ``max_steps``,
 ``status = "failed"`` and its reason, and the sweep goes on. Anything else
 that goes wrong on a rank aborts the MPI job.
 
+A signal (SIGINT, SIGTERM, SIGUSR1: :mod:`chaints.interrupt`) on any rank
+stops the sweep within a step of each case in flight: those cases are not
+written and not recorded (a rerun computes them), every rank's ledger is
+flushed, no dataset is built, and every rank raises
+:class:`~chaints.errors.Interrupted` (its ``message`` on rank 0 says what
+was kept).
+
 PETSc options given as ``petsc_args`` reach every case; for options read at
 PETSc's start (``-log_view``) call :func:`chaints.options.init` before
 importing this module.
@@ -24,6 +31,7 @@ importing this module.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -32,23 +40,28 @@ from typing import Any
 
 from mpi4py import MPI
 
-from . import casefile, metrics, options
+from . import casefile, interrupt, metrics, options
+from .atomicfile import WriteError
 from .batchjob import end_time
+from .case import Case
 from .dataset import build
-from .errors import InputError
+from .errors import InputError, Interrupted, OutputError
 from .ledger import FOLDER as LEDGER_FOLDER
 from .ledger import LedgerWriter
 from .progress import Progress, format_table
 from .provenance import history_line
-from .queue import abort, quiet_barrier, run_queue
+from .queue import abort, agreed_stop, quiet_barrier, run_queue
 from .run import run_case, versions
+from .solvercheck import check_solver_options
 from .state import warm_up
 from .store import (
     Results,
     adopt_flat_layout,
     case_attrs,
     case_path,
+    check_output,
     clean_stale,
+    estimate_bytes,
     write_study_file,
 )
 from .study import Study, StudyCase, by_cost, load_study, parse_slice, seconds_per_cost
@@ -76,11 +89,16 @@ class SweepResult:
 def run_one(
     study: Study, sc: StudyCase, petsc_args: list[str], rank: int, ledger: LedgerWriter
 ) -> dict[str, Any]:
-    """Run one case into its file and the rank's ledger; a small record of it for rank 0."""
+    """Run one case into its file and the rank's ledger; a small record of it for rank 0.
+
+    A case stopped by a signal (``"interrupted"``) is neither written nor recorded.
+    """
     path = case_path(study, sc)
     t0 = time.perf_counter()
     try:
         res = run_case(sc.case, path, extra_attrs=case_attrs(study, sc, petsc_args))
+        if res.status == "interrupted":
+            return _record(res.status, res.reason, index=sc.index, rank=rank, wall=0.0)
         status, reason, values, solver, series = (
             res.status,
             res.reason,
@@ -88,7 +106,11 @@ def run_one(
             res.solver,
             res.series,
         )
-    except Exception as err:  # run_case itself failed (e.g. writing): record it, go on
+    except WriteError as err:  # the disk refused the case file: nothing to record there
+        return _record("unwritten", str(err), index=sc.index, rank=rank, wall=0.0)
+    except Exception as err:  # run_case itself failed: record it, go on
+        if interrupt.requested():
+            return _record("interrupted", str(err), index=sc.index, rank=rank, wall=0.0)
         status, reason, values, series = "failed", f"{type(err).__name__}: {err}", {}, {}
         solver = {"wall_time": time.perf_counter() - t0}
         try:
@@ -162,7 +184,8 @@ class CaseRunner:
                 why = f"not started: needs about {need:.0f} s, the job has {left:.0f} s"
                 return _record("deferred", why, index=sc.index, rank=self.rank, wall=0.0)
         rec = run_one(self.study, sc, self.petsc_args, self.rank, self.ledger)
-        self.samples.append((sc.cost, rec["wall"]))
+        if rec["status"] != "interrupted":
+            self.samples.append((sc.cost, rec["wall"]))
         return rec
 
 
@@ -217,12 +240,16 @@ def run_study(
     files and, unless ``slice_spec`` ("K/M") asks for one slice only, the
     dataset (:func:`chaints.dataset.build`). A bad study raises
     :class:`~chaints.errors.InputError` on every rank before anything runs.
+    SIGINT, SIGTERM and SIGUSR1 stop it (from the main thread: the handlers
+    of :func:`chaints.interrupt.handling`): :class:`~chaints.errors.Interrupted`
+    on every rank, the cases in flight left for a rerun.
     """
     comm = (comm or MPI.COMM_WORLD).Dup()
     try:
-        study, part = _load(study, output, slice_spec, comm)
-        options.init(list(petsc_args))
-        return _run(study, part, list(petsc_args), comm, restart, slice_spec, progress, history)
+        with interrupt.handling():
+            study, part = _load(study, output, slice_spec, comm)
+            options.init(list(petsc_args))
+            return _run(study, part, list(petsc_args), comm, restart, slice_spec, progress, history)
     finally:
         comm.Free()
 
@@ -240,27 +267,87 @@ def _run(
     size = comm.Get_size()
     try:
         warm_up_ranks(comm)
-        todo, results = _plan(study, part, restart, slice_spec, comm)
+        todo, results = _plan(study, part, restart, slice_spec, petsc_args, comm)
         t0 = time.perf_counter()
-        records = _execute(study, todo, petsc_args, comm, progress)
+        records, signum = _execute(study, todo, petsc_args, comm, progress)
+        if signum:  # every rank's ledger is flushed: what was done is kept
+            line = ""
+            if comm.Get_rank() == 0:
+                line = _stopped_line(study, part, todo, records, results, restart, signum)
+            raise Interrupted(signum, line)
         quiet_barrier(comm)  # every rank's ledger is flushed before rank 0 reads it
-        result = None
+        result = refused = None
         if comm.Get_rank() == 0:
-            wall = time.perf_counter() - t0
-            result = _finish(
-                study, part, todo, records, results, petsc_args, slice_spec, history, wall, size
-            )
+            refused = _unwritten_line(study, part, todo, records)
+            if refused is None:
+                wall = time.perf_counter() - t0
+                try:
+                    result = _finish(
+                        study,
+                        part,
+                        todo,
+                        records,
+                        results,
+                        petsc_args,
+                        slice_spec,
+                        history,
+                        wall,
+                        size,
+                    )
+                except WriteError as err:
+                    refused = f"{err}; every case file is kept: free space and run chaints merge"
         if size > 1:
             quiet_barrier(comm)
             mine = None if result is None else dataclasses.replace(result, rows=[])
-            shared = comm.bcast(mine, root=0)
+            refused, shared = comm.bcast((refused, mine), root=0)
             result = result or shared
+        if refused is not None:
+            raise OutputError(refused, echo=comm.Get_rank() == 0)
         return result
+    except (Interrupted, InputError, OutputError):
+        raise
     except BaseException:
         if size == 1:
             raise
         abort(comm, "sweep")
         raise  # not reached
+
+
+def _stopped_line(
+    study: Study,
+    part: list[StudyCase],
+    todo: list[StudyCase],
+    records: dict[int, dict],
+    results: Results,
+    restart: bool,
+    signum: int,
+) -> str:
+    """Rank 0: the one line of an interrupted sweep, what it kept and what a rerun does."""
+    in_flight = sum(r["status"] == "interrupted" for r in records.values())
+    run = {sc.index for sc in todo}
+    done = {sc.index for sc in part if sc.index not in run or (restart and results.done(sc))}
+    done |= {i for i, r in records.items() if r["status"] in ("ok", "failed")}
+    rest = "compute the rest" if len(done) < len(part) else "build the dataset"
+    again = "the same command without --restart" if restart else "the same command"
+    return (
+        f"interrupted ({interrupt.name(signum)}): {len(done)} of {len(part)} cases done and kept "
+        f"in {study.output}; {in_flight} in flight not recorded; rerun {again} to {rest}"
+    )
+
+
+def _unwritten_line(
+    study: Study, part: list[StudyCase], todo: list[StudyCase], records: dict[int, dict]
+) -> str | None:
+    """Rank 0: the one line of a sweep whose case files the disk refused (None: it took all)."""
+    refused = [r for r in records.values() if r["status"] == "unwritten"]
+    if not refused:
+        return None
+    kept = len(part) - len(todo) + sum(r["status"] in ("ok", "failed") for r in records.values())
+    return (
+        f"{refused[0]['reason']}; {len(refused)} computed case(s) not written, {kept} of "
+        f"{len(part)} cases kept in {study.output}: free space (or make the folder writable) "
+        "and rerun the same command"
+    )
 
 
 def warm_up_ranks(comm: MPI.Comm) -> None:
@@ -279,20 +366,43 @@ def warm_up_ranks(comm: MPI.Comm) -> None:
 
 
 def _plan(
-    study: Study, part: list[StudyCase], restart: bool, slice_spec: str | None, comm: MPI.Comm
+    study: Study,
+    part: list[StudyCase],
+    restart: bool,
+    slice_spec: str | None,
+    petsc_args: list[str],
+    comm: MPI.Comm,
 ) -> tuple[list[StudyCase], Results | None]:
     """The cases left to run, most expensive first, decided on rank 0 from the output folder.
 
-    Rank 0 also gets the folder's :class:`~chaints.store.Results` as they were.
+    Before anything is written, rank 0 checks the output folder (writable, room
+    for the cases left: :func:`chaints.store.check_output`) and the solver
+    options of each distinct solver set-up (:func:`check_solver_options`); a
+    problem is an :class:`InputError` on every rank. Rank 0 also gets the
+    folder's :class:`~chaints.store.Results` as they were.
     """
-    todo_idx = results = None
+    payload: Any = None
+    results = None
     if comm.Get_rank() == 0:
-        study.output.mkdir(parents=True, exist_ok=True)
-        adopt_flat_layout(study.output)
-        write_study_file(study)
-        clean_stale(study, part)
-        results = Results(study)
-        todo_idx = [sc.index for sc in by_cost(part) if restart or not results.done(sc)]
+        try:
+            check_output(study.output)
+            for case in _solver_variants(part):
+                check_solver_options(case, petsc_args)
+            study.output.mkdir(parents=True, exist_ok=True)
+            adopt_flat_layout(study.output)
+            write_study_file(study)
+            clean_stale(study, part)
+            results = Results(study)
+            todo = [sc for sc in by_cost(part) if restart or not results.done(sc)]
+            check_output(study.output, estimate_bytes(study, todo))
+            payload = ("ok", [sc.index for sc in todo])
+        except (InputError, WriteError) as err:
+            payload = ("error", str(err))
+    payload = comm.bcast(payload, root=0)
+    if payload[0] == "error":
+        raise InputError(payload[1], echo=comm.Get_rank() == 0)
+    todo_idx = payload[1]
+    if comm.Get_rank() == 0:
         where = "" if slice_spec is None else f" (slice {slice_spec})"
         size = comm.Get_size()
         print(
@@ -302,13 +412,23 @@ def _plan(
             file=sys.stderr,
             flush=True,
         )
-    return [study.cases[i] for i in comm.bcast(todo_idx, root=0)], results
+    return [study.cases[i] for i in todo_idx], results
+
+
+def _solver_variants(part: list[StudyCase]) -> list[Case]:
+    """One case per distinct solver set-up (ts_type and petsc: mapping) among ``part``."""
+    seen: dict[str, Case] = {}
+    for sc in part:
+        key = json.dumps([sc.case.ts_type, sc.case.petsc], sort_keys=True)
+        seen.setdefault(key, sc.case)
+    return list(seen.values())
 
 
 def _execute(
     study: Study, todo: list[StudyCase], petsc_args: list[str], comm: MPI.Comm, progress: str
-) -> dict[int, dict]:
-    """Run ``todo`` through the queue; rank 0 returns every case's record by index."""
+) -> tuple[dict[int, dict], int]:
+    """Run ``todo`` through the queue: rank 0 gets every case's record by index; every rank
+    the signal that stopped the queue on some rank (0: none did)."""
     rank = comm.Get_rank()
     end = comm.bcast(end_time() if rank == 0 else None, root=0)
     records: dict[int, dict] = {}
@@ -316,7 +436,8 @@ def _execute(
 
     def on_result(rec: dict) -> None:
         records[rec["index"]] = rec
-        prog.update(rec)
+        if rec["status"] != "interrupted":
+            prog.update(rec)
 
     by_index = {sc.index: sc for sc in todo}
     runner = CaseRunner(study, petsc_args, rank, end)
@@ -324,7 +445,7 @@ def _execute(
     runner.ledger.flush()
     if prog is not None:
         prog.close()
-    return records
+    return records, agreed_stop(comm) if comm.Get_size() > 1 else interrupt.requested()
 
 
 def _finish(

@@ -22,6 +22,8 @@ LAYERS = {
         "provenance",
         "trajectory",
         "options",
+        "interrupt",
+        "paths",
     ],
     "schema": ["case", "study"],
     "numerics": [
@@ -46,7 +48,7 @@ LAYERS = {
         "fitspec",
         "fitreport",
     ],
-    "petsc": ["reasons", "equilibrium", "problem", "run"],
+    "petsc": ["reasons", "equilibrium", "problem", "run", "solvercheck"],
     "parallel": ["batchjob", "queue", "sweep", "fit"],
     "command": ["cli"],
 }

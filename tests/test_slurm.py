@@ -294,8 +294,14 @@ def test_requeue_mid_run_resumes(request, folder, how):
     skipped, ran = map(int, runs[1])
     assert done <= skipped < N_CASES and skipped + ran == N_CASES, (done, text)
     assert re.search(rf"job {jobid}, run 1: srun exited with 0$", text, re.M), text
-    # the killed run's MPICH segment (same job id, same step) was removed, none is left
-    assert re.search(r"removed stale /dev/shm/mpich_shm_[0-9a-f]+_0", text), text
+    # Slurm's SIGTERM stopped the first run cleanly: one line saying what it kept (its
+    # MPICH segment went with MPI_Finalize; a stale one would be removed), none is left
+    assert re.search(
+        rf"chaints: interrupted \(SIGTERM\): \d+ of {N_CASES} cases done and kept in {NAME}; "
+        r"\d+ in flight not recorded; rerun the same command to compute the rest",
+        text,
+    ), text
+    assert "Traceback" not in text, text
     assert mpich_segments(jobid) == []
     assert_same_dataset(dataset(folder), reference)
 

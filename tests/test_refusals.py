@@ -1,0 +1,143 @@
+"""What the commands do before any work, and when the disk refuses results: the checks of
+chaints.solvercheck, chaints.paths and chaints.store wired into run, sweep and fit, on 1 and
+2 ranks (one line, the exit status, no rank left waiting)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from test_disk import tmpfs
+
+from chaints import sweep
+from chaints.atomicfile import WriteError
+from chaints.errors import OutputError
+from chaints.study import load_study
+
+from _sweeputil import TINY_BASE, chaints, write_study
+
+pytestmark = pytest.mark.petsc
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def one_line(r) -> str:
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("chaints: ")]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    return write_study(tmp_path, "tiny", {"base": TINY_BASE, "sweep": {"opening": [0.045, 0.087]}})
+
+
+@pytest.mark.parametrize("ranks", [None, 2])
+def test_unknown_petsc_option_on_the_command_line_stops_a_sweep_before_any_case(tiny, ranks):
+    r = chaints("sweep", tiny, "-ts_typo", "3", ranks=ranks, timeout=120)
+    assert r.returncode == 2
+    assert one_line(r) == (
+        "chaints: error: unknown PETSc option -ts_typo (given on the command line); "
+        "PETSc did not use it"
+    )
+    assert not (tiny.parent / "tiny" / "cases").exists()
+
+
+def test_bad_adapt_type_in_the_base_petsc_mapping_names_it(tmp_path):
+    study = write_study(
+        tmp_path,
+        "s",
+        {
+            "base": {**TINY_BASE, "petsc": {"ts_adapt_type": "bogus"}},
+            "sweep": {"ts_type": ["bdf", "arkimex"]},
+        },
+    )
+    r = chaints("sweep", study, ranks=2, timeout=120)
+    assert r.returncode == 2
+    line = one_line(r)
+    assert line.startswith("chaints: error: PETSc option -ts_adapt_type (given in the case's")
+    assert "value 'bogus' is not allowed" in line
+
+
+def test_run_refuses_a_bad_ts_type_and_an_impossible_output(tmp_path):
+    case = tmp_path / "c.yaml"
+    case.write_text(yaml.safe_dump({**TINY_BASE, "ts_type": "nonsense"}))
+    r = chaints("run", case)
+    assert r.returncode == 2 and "key 'ts_type': value 'nonsense' is not allowed" in one_line(r)
+    assert not (tmp_path / "c.h5").exists()
+    case.write_text(yaml.safe_dump(TINY_BASE))
+    r = chaints("run", case, "-o", tmp_path / ("x" * 300 + ".h5"))
+    assert r.returncode == 2 and "more than the file system allows (255)" in one_line(r)
+
+
+@pytest.mark.parametrize("ranks", [None, 2])
+def test_a_read_only_output_folder_is_refused_before_any_case(tmp_path, ranks):
+    ro = tmp_path / "ro"
+    with tmpfs(ro, "1m", read_only=True):
+        study = write_study(
+            tmp_path,
+            "s",
+            {"base": TINY_BASE, "sweep": {"opening": [0.045]}, "output": str(ro / "out")},
+        )
+        r = chaints("sweep", study, ranks=ranks, timeout=120)
+    assert r.returncode == 2
+    assert one_line(r) == (
+        f"chaints: error: output folder {ro / 'out'}: cannot write there (in {ro}): "
+        "Read-only file system"
+    )
+
+
+def test_too_little_room_is_refused_before_any_case(tmp_path):
+    small = tmp_path / "small"
+    with tmpfs(small, "64k"):
+        study = write_study(
+            tmp_path, "s", {"base": TINY_BASE, "sweep": {"opening": [0.045, 0.087]}}
+        )
+        r = chaints("sweep", study, "-o", small / "out", ranks=2, timeout=120)
+        assert r.returncode == 2
+        line = one_line(r)
+        assert line.startswith(f"chaints: error: output folder {small / 'out'}: ") and (
+            "free, the study needs about" in line
+        ), line
+        assert not (small / "out" / "cases").exists()
+
+
+def test_a_write_refused_mid_sweep_is_one_line_and_keeps_what_was_written(tmp_path, monkeypatch):
+    """The disk fills after the first case: the sweep ends with OutputError (exit 1 from the
+    command), the first case kept, no case stored failed, and a rerun computes the rest."""
+    study = load_study(
+        write_study(tmp_path, "s", {"base": TINY_BASE, "sweep": {"opening": [0.045, 0.087]}})
+    )
+    real = sweep.run_case
+    calls = []
+
+    def full_after_one(case, path, **kw):
+        calls.append(path)
+        if len(calls) > 1:
+            raise WriteError(Path(path), "No space left on device")
+        return real(case, path, **kw)
+
+    monkeypatch.setattr(sweep, "run_case", full_after_one)
+    with pytest.raises(OutputError) as err:
+        sweep.run_study(study, progress="none")
+    text = str(err.value)
+    assert text.startswith("cannot write ") and "No space left on device" in text
+    assert "1 computed case(s) not written, 1 of 2 cases kept in" in text, text
+    monkeypatch.setattr(sweep, "run_case", real)
+    again = sweep.run_study(load_study(study.source), progress="none")
+    assert (again.cases, again.ran, again.failed) == (2, 1, 0)
+
+
+def test_fit_checks_its_output_and_options_first(tmp_path):
+    data = yaml.safe_load((ROOT / "studies" / "fit_synthetic.yaml").read_text())
+    data["track"] = str(ROOT / "studies" / data["track"])
+    path = tmp_path / "f.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    r = chaints("fit", path, "-o", tmp_path / "out", "-ts_typo", "1", "--json", ranks=2)
+    assert r.returncode == 2 and "unknown PETSc option -ts_typo" in one_line(r)
+    assert r.stdout == "" and not (tmp_path / "out" / "fit.nc").exists()
+    # TAO's options are read by TAO, not flagged
+    r = chaints("fit", path, "-o", tmp_path / "out", "-tao_max_funcs", "5", "--json")
+    assert r.returncode in (0, 1), r.stderr
+    assert json.loads(r.stdout)["evaluations"] >= 5
