@@ -29,7 +29,13 @@ class _Blocked(importlib.abc.MetaPathFinder):
 if NO_PETSC:
     sys.meta_path.insert(0, _Blocked())
     # whole modules that need the PETSc layer at import: not collected in this tier
-    collect_ignore = ["test_problem.py", "test_equilibrium.py", "test_sweep.py", "test_fit.py"]
+    collect_ignore = [
+        "test_problem.py",
+        "test_equilibrium.py",
+        "test_sweep.py",
+        "test_fit.py",
+        "test_refusals.py",
+    ]
 else:
     from chaints.options import init
 
