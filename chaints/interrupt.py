@@ -23,6 +23,9 @@ from contextlib import contextmanager
 
 #: the signals :func:`handling` turns into a stop request
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
+#: not a signal: a rank's disk refused a result (full, read-only); the queue stops as
+#: for a signal, and the sweep ends with :class:`~chaints.errors.OutputError`
+WRITE_REFUSED = 256
 
 _requested: int = 0  # the first signal received, 0 while none
 _since = 0.0  # time.monotonic() of that signal
@@ -55,6 +58,8 @@ def clear() -> None:
 
 def name(signum: int) -> str:
     """``SIGINT`` for 2, and so on."""
+    if signum == WRITE_REFUSED:
+        return "a refused write"
     try:
         return signal.Signals(signum).name
     except ValueError:

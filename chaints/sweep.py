@@ -106,7 +106,8 @@ def run_one(
             res.solver,
             res.series,
         )
-    except WriteError as err:  # the disk refused the case file: nothing to record there
+    except WriteError as err:  # the disk refused the case file: stop, nothing to record
+        interrupt.request(interrupt.WRITE_REFUSED)
         return _record("unwritten", str(err), index=sc.index, rank=rank, wall=0.0)
     except Exception as err:  # run_case itself failed: record it, go on
         if interrupt.requested():
@@ -126,7 +127,11 @@ def run_one(
             )
         except Exception:
             pass
-    ledger.add(sc.hash, path, status, reason, values, solver, series)
+    try:
+        ledger.add(sc.hash, path, status, reason, values, solver, series)
+    except WriteError as err:  # the case file is on disk (a rerun finds it); the disk is full
+        interrupt.request(interrupt.WRITE_REFUSED)
+        return _record("unwritten", str(err), index=sc.index, rank=rank, wall=0.0)
     return _record(
         status,
         reason,
@@ -269,8 +274,8 @@ def _run(
         warm_up_ranks(comm)
         todo, results = _plan(study, part, restart, slice_spec, petsc_args, comm)
         t0 = time.perf_counter()
-        records, signum = _execute(study, todo, petsc_args, comm, progress)
-        if signum:  # every rank's ledger is flushed: what was done is kept
+        records, signum, ledger_refused = _execute(study, todo, petsc_args, comm, progress)
+        if signum and signum != interrupt.WRITE_REFUSED:  # every rank's ledger is flushed
             line = ""
             if comm.Get_rank() == 0:
                 line = _stopped_line(study, part, todo, records, results, restart, signum)
@@ -278,7 +283,7 @@ def _run(
         quiet_barrier(comm)  # every rank's ledger is flushed before rank 0 reads it
         result = refused = None
         if comm.Get_rank() == 0:
-            refused = _unwritten_line(study, part, todo, records)
+            refused = _unwritten_line(study, part, records, ledger_refused)
             if refused is None:
                 wall = time.perf_counter() - t0
                 try:
@@ -336,17 +341,19 @@ def _stopped_line(
 
 
 def _unwritten_line(
-    study: Study, part: list[StudyCase], todo: list[StudyCase], records: dict[int, dict]
+    study: Study, part: list[StudyCase], records: dict[int, dict], ledger_refused: str | None
 ) -> str | None:
-    """Rank 0: the one line of a sweep whose case files the disk refused (None: it took all)."""
-    refused = [r for r in records.values() if r["status"] == "unwritten"]
+    """Rank 0: the one line of a sweep whose results the disk refused (None: it took all)."""
+    refused = [r["reason"] for r in records.values() if r["status"] == "unwritten"]
+    if ledger_refused:
+        refused.append(ledger_refused)
     if not refused:
         return None
-    kept = len(part) - len(todo) + sum(r["status"] in ("ok", "failed") for r in records.values())
+    kept = Results(study, verify=False, warn=lambda line: None)
+    done = sum(kept.done(sc) for sc in part)
     return (
-        f"{refused[0]['reason']}; {len(refused)} computed case(s) not written, {kept} of "
-        f"{len(part)} cases kept in {study.output}: free space (or make the folder writable) "
-        "and rerun the same command"
+        f"{refused[0]}; {done} of {len(part)} cases kept in {study.output}: free space "
+        "(or make the folder writable) and rerun the same command"
     )
 
 
@@ -426,9 +433,10 @@ def _solver_variants(part: list[StudyCase]) -> list[Case]:
 
 def _execute(
     study: Study, todo: list[StudyCase], petsc_args: list[str], comm: MPI.Comm, progress: str
-) -> tuple[dict[int, dict], int]:
+) -> tuple[dict[int, dict], int, str | None]:
     """Run ``todo`` through the queue: rank 0 gets every case's record by index; every rank
-    the signal that stopped the queue on some rank (0: none did)."""
+    the signal that stopped the queue on some rank (0: none did; or
+    :data:`~chaints.interrupt.WRITE_REFUSED`) and a ledger write some rank's disk refused."""
     rank = comm.Get_rank()
     end = comm.bcast(end_time() if rank == 0 else None, root=0)
     records: dict[int, dict] = {}
@@ -442,10 +450,19 @@ def _execute(
     by_index = {sc.index: sc for sc in todo}
     runner = CaseRunner(study, petsc_args, rank, end)
     run_queue([sc.index for sc in todo], lambda i: runner(by_index[i]), comm, on_result)
-    runner.ledger.flush()
+    refused = None
+    try:
+        runner.ledger.flush()
+    except WriteError as err:  # the cases' files are on disk: a rerun finds them
+        refused = str(err)
+        interrupt.request(interrupt.WRITE_REFUSED)
     if prog is not None:
         prog.close()
-    return records, agreed_stop(comm) if comm.Get_size() > 1 else interrupt.requested()
+    if comm.Get_size() == 1:
+        return records, interrupt.requested(), refused
+    signum = agreed_stop(comm)
+    refused = next((r for r in comm.allgather(refused) if r), None)
+    return records, signum, refused
 
 
 def _finish(

@@ -5,6 +5,8 @@ chaints.solvercheck, chaints.paths and chaints.store wired into run, sweep and f
 from __future__ import annotations
 
 import json
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -16,7 +18,7 @@ from chaints.atomicfile import WriteError
 from chaints.errors import OutputError
 from chaints.study import load_study
 
-from _sweeputil import TINY_BASE, chaints, write_study
+from _sweeputil import CHAINTS, MPIEXEC, TINY_BASE, chaints, env, write_study
 
 pytestmark = pytest.mark.petsc
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,7 +125,7 @@ def test_a_write_refused_mid_sweep_is_one_line_and_keeps_what_was_written(tmp_pa
         sweep.run_study(study, progress="none")
     text = str(err.value)
     assert text.startswith("cannot write ") and "No space left on device" in text
-    assert "1 computed case(s) not written, 1 of 2 cases kept in" in text, text
+    assert "No space left on device; 1 of 2 cases kept in " in text, text
     monkeypatch.setattr(sweep, "run_case", real)
     again = sweep.run_study(load_study(study.source), progress="none")
     assert (again.cases, again.ran, again.failed) == (2, 1, 0)
@@ -141,3 +143,43 @@ def test_fit_checks_its_output_and_options_first(tmp_path):
     r = chaints("fit", path, "-o", tmp_path / "out", "-tao_max_funcs", "5", "--json")
     assert r.returncode in (0, 1), r.stderr
     assert json.loads(r.stdout)["evaluations"] >= 5
+
+
+def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
+    """A real ENOSPC: the folder passes the up-front check, then the disk is filled once the
+    first case file is there; every rank stops, exit 1, one line, nothing half-written, and
+    after space is freed a rerun computes exactly the rest."""
+    disk = tmp_path / "disk"
+    study = write_study(
+        tmp_path,
+        "s8",
+        {
+            "base": {**TINY_BASE, "n_elements": 30},
+            "sweep": {"opening": [0.03 + 0.014 * k for k in range(8)]},
+        },
+    )
+    with tmpfs(disk, "6m"):
+        out = disk / "out"
+        cmd = [MPIEXEC, "-n", "2", CHAINTS, "sweep", str(study), "-o", str(out), "--no-progress"]
+        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env())
+        deadline = time.time() + 120
+        while not list(out.glob("cases/*/*.h5")) and time.time() < deadline:
+            time.sleep(0.05)
+        with open(disk / "zeros", "wb") as fh:  # fill it
+            try:
+                while True:
+                    fh.write(b"\0" * 65536)
+            except OSError:
+                pass
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 1, err
+        lines = [ln for ln in err.splitlines() if ln.startswith("chaints: ")]
+        assert len(lines) == 1 and "Traceback" not in err, err
+        assert lines[0].startswith(f"chaints: error: cannot write {out}/")
+        assert "No space left on device; " in lines[0] and "of 8 cases kept in" in lines[0]
+        assert not list(disk.rglob("*.tmp"))
+        kept = len(list(out.glob("cases/*/*.h5")))
+        (disk / "zeros").unlink()
+        r = chaints("sweep", study, "-o", out, ranks=2, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert f"8 cases, {kept} already done, {8 - kept} to run" in r.stderr
