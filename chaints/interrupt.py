@@ -9,8 +9,9 @@ queue between tasks). A case stopped that way is neither written nor
 recorded (status ``"interrupted"``), so a rerun computes it; a command ends
 with :class:`~chaints.errors.Interrupted`, exit status 128 + the signal.
 
-A second SIGINT while the first is being honoured raises
-``KeyboardInterrupt`` at once (what Ctrl-C does without these handlers).
+A second SIGINT while the first is being honoured, more than
+:data:`FORCE_AFTER` seconds after it, raises ``KeyboardInterrupt`` at once
+(what Ctrl-C does without these handlers).
 """
 
 from __future__ import annotations
@@ -66,9 +67,14 @@ def name(signum: int) -> str:
         return f"signal {signum}"
 
 
+#: seconds after the first SIGINT from which a second one quits at once: MPICH's mpiexec
+#: may deliver one Ctrl-C to a rank twice in quick succession (seen in CI)
+FORCE_AFTER = 1.0
+
+
 def _handler(signum: int, frame) -> None:
-    if _requested and signum == signal.SIGINT:
-        raise KeyboardInterrupt  # the second Ctrl-C: no more waiting for a safe point
+    if _requested and signum == signal.SIGINT and pending_for() > FORCE_AFTER:
+        raise KeyboardInterrupt  # a second Ctrl-C: no more waiting for a safe point
     request(signum)
 
 
