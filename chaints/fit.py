@@ -46,7 +46,7 @@ from .atomicfile import WriteError
 from .errors import InputError, Interrupted, OutputError
 from .fitreport import BEST_FILE, REPORT_FILE
 from .fitspec import FitSpec, load_fit
-from .queue import abort, agreed_stop, run_queue
+from .queue import abort, agreed_stop, decided_on_root, run_queue
 from .run import run_case, versions
 from .solvercheck import check_solver_options
 from .store import check_output
@@ -247,8 +247,7 @@ class Evaluator:
             self.runs += result[0].status != "interrupted"
 
         run_queue(tasks, work, self.comm, on_result)
-        one = self.comm.Get_size() == 1
-        self.stopped = self.stopped or (interrupt.requested() if one else agreed_stop(self.comm))
+        self.stopped = self.stopped or agreed_stop(self.comm)
         return [done[i] for i in sorted(done)]
 
     def serve(self) -> None:
@@ -292,22 +291,16 @@ def _run_fit(
     comm = (comm or MPI.COMM_WORLD).Dup()
     try:
         options.init(list(petsc_args))
-        payload: Any = None
-        if comm.Get_rank() == 0:
-            try:
-                if not isinstance(spec, FitSpec):
-                    spec = load_fit(spec, output=output)
-                elif output is not None:
-                    spec = dataclasses.replace(spec, output=Path(output))
-                check_output(spec.output)
-                check_solver_options(spec.base, petsc_args)
-                payload = ("ok", spec)
-            except InputError as err:
-                payload = ("error", str(err))
-        payload = comm.bcast(payload, root=0)
-        if payload[0] == "error":
-            raise InputError(payload[1], echo=comm.Get_rank() == 0)
-        spec = payload[1]
+
+        def decide() -> FitSpec:
+            loaded = spec if isinstance(spec, FitSpec) else load_fit(spec, output=output)
+            if isinstance(spec, FitSpec) and output is not None:
+                loaded = dataclasses.replace(spec, output=Path(output))
+            check_output(loaded.output)
+            check_solver_options(loaded.base, petsc_args)
+            return loaded
+
+        spec = decided_on_root(comm, decide)
         evaluator = Evaluator(spec, comm)
         try:
             warm_up_ranks(comm)

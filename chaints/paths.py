@@ -32,7 +32,7 @@ def _short(text: str, keep: int = 60) -> str:
     return text if len(text) <= keep else f"{text[: keep // 2]}...{text[-keep // 3 :]}"
 
 
-def _existing_ancestor(path: Path) -> Path:
+def existing_ancestor(path: Path) -> Path:
     """The deepest existing folder (or file) that ``path`` lies in, ``path`` itself excluded."""
     for parent in path.parents:
         if os.path.lexists(parent):
@@ -40,16 +40,13 @@ def _existing_ancestor(path: Path) -> Path:
     return Path(".")
 
 
-def check_output_path(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
-    """``path`` as a :class:`~pathlib.Path` if it can be created (a file, or ``folder``).
+def check_path_names(path: str | os.PathLike[str]) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if the file system can name it (nothing is created).
 
     Refused, each as one line naming the path and the rule: an empty path or
     one with a NUL character; a component longer than the file system's
     NAME_MAX (``os.pathconf`` of the nearest existing folder) or a path longer
-    than PATH_MAX, both in bytes; an existing ancestor that is not a folder; an
-    existing ``path`` that is a folder where a file is wanted (or not a folder
-    where a folder is wanted); a nearest existing folder this process cannot
-    write into (when ``path`` itself does not exist). Nothing is created.
+    than PATH_MAX, both in bytes; an existing ancestor that is not a folder.
     """
     text = os.fspath(path)
     if not text:
@@ -58,7 +55,7 @@ def check_output_path(path: str | os.PathLike[str], *, folder: bool = False) -> 
         raise InputError(f"output path {text!r}: is not allowed: contains a NUL character")
     p = Path(text)
     shown = _short(text)
-    anchor = _existing_ancestor(p.absolute())
+    anchor = existing_ancestor(p.absolute())
     probe = anchor if anchor.is_dir() else Path(".")
     name_max = _limit(probe, "PC_NAME_MAX", DEFAULT_NAME_MAX)
     path_max = _limit(probe, "PC_PATH_MAX", DEFAULT_PATH_MAX)
@@ -80,6 +77,21 @@ def check_output_path(path: str | os.PathLike[str], *, folder: bool = False) -> 
             f"output path {shown}: {anchor} exists and is not a folder: cannot create "
             f"{p.name} inside it"
         )
+    return p
+
+
+def check_output_path(path: str | os.PathLike[str], *, folder: bool = False) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it can be created (a file, or ``folder``).
+
+    Refused, each as one line naming the path and the rule: what
+    :func:`check_path_names` refuses; an existing ``path`` that is a folder
+    where a file is wanted (or not a folder where a folder is wanted); a
+    nearest existing folder this process cannot write into (when ``path``
+    itself does not exist). Nothing is created.
+    """
+    p = check_path_names(path)
+    shown = _short(os.fspath(path))
+    anchor = existing_ancestor(p.absolute())
     if os.path.lexists(p):
         if folder and not p.is_dir():
             raise InputError(f"output path {shown}: exists and is not a folder: give a folder")

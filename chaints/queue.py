@@ -40,6 +40,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import interrupt
+from .errors import InputError
 
 TAG = 77
 POLL = 0.001  # seconds between the coordinator's probes while no request waits
@@ -268,12 +269,37 @@ def agreed_stop(comm: MPI.Comm) -> int:
     Waits sleeping (like :func:`quiet_barrier`), so ranks still ending a task
     cost the others no core.
     """
+    if comm.Get_size() == 1:
+        return interrupt.requested()
     mine = np.array([interrupt.requested()], dtype=np.int64)
     out = np.zeros_like(mine)
     req = comm.Iallreduce(mine, out, op=MPI.MAX)
     while not req.Test():
         time.sleep(0.01)
     return int(out[0])
+
+
+def decided_on_root(
+    comm: MPI.Comm,
+    decide: Callable[[], Any],
+    errors: tuple[type[BaseException], ...] = (InputError,),
+) -> Any:
+    """Collective: ``decide()`` run on rank 0, its value on every rank.
+
+    One of ``errors`` raised by it (the user's input, a folder refused)
+    becomes an :class:`InputError` with its line on every rank, printed by
+    rank 0 only (``echo``): no rank is left waiting for the others.
+    """
+    payload: Any = None
+    if comm.Get_rank() == 0:
+        try:
+            payload = ("ok", decide())
+        except errors as err:
+            payload = ("error", str(err))
+    payload = comm.bcast(payload, root=0)
+    if payload[0] == "error":
+        raise InputError(payload[1], echo=comm.Get_rank() == 0)
+    return payload[1]
 
 
 def quiet_barrier(comm: MPI.Comm) -> None:

@@ -35,6 +35,7 @@ from . import casefile
 from .atomicfile import atomic_path, probe
 from .errors import InputError
 from .ledger import FOLDER, Entry, Ledger
+from .paths import check_path_names, existing_ancestor
 from .study import Study, StudyCase, case_json, from_definition, load_study
 
 STALE_AGE = 120.0  # seconds: a temporary case file untouched this long is a dead writer's
@@ -46,17 +47,14 @@ RECORD_OVERHEAD = 2 * 1024  # bytes of a ledger record besides its series
 def check_output(folder: str | Path, need_bytes: int = 0) -> None:
     """Raise :class:`InputError` (one line) unless ``folder`` can take ``need_bytes`` more.
 
-    The folder, or the nearest existing parent it would be created in (nothing
+    The path must be one the file system takes (:func:`chaints.paths.check_path_names`),
+    and the folder, or the nearest existing parent it would be created in (nothing
     is created), must take a small file: one is written and removed, since
     permissions do not stop root and a read-only mount shows only when written
     to; and it must have ``need_bytes`` free (``shutil.disk_usage``).
     """
-    folder = Path(folder)
-    where = folder
-    while not where.exists() and where != where.parent:
-        where = where.parent
-    if not where.is_dir():
-        raise InputError(f"output folder {folder}: {where} is not a folder")
+    folder = check_path_names(folder)  # a name too long, a file in the way
+    where = folder if folder.is_dir() else existing_ancestor(folder)
     err = probe(where, size=4096)
     if err is not None:
         inside = "" if where == folder else f" (in {where})"

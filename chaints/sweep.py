@@ -50,7 +50,7 @@ from .ledger import FOLDER as LEDGER_FOLDER
 from .ledger import LedgerWriter
 from .progress import Progress, format_table
 from .provenance import history_line
-from .queue import abort, agreed_stop, quiet_barrier, run_queue
+from .queue import abort, agreed_stop, decided_on_root, quiet_barrier, run_queue
 from .run import run_case, versions
 from .solvercheck import check_solver_options
 from .state import warm_up
@@ -210,21 +210,17 @@ def _load(
     study: Study | str | Path, output: str | Path | None, slice_spec: str | None, comm: MPI.Comm
 ) -> tuple[Study, list[StudyCase]]:
     """The study and this run's part of it, validated on rank 0; an InputError on every rank."""
-    payload: Any = None
-    if comm.Get_rank() == 0:
-        try:
-            if not isinstance(study, Study):
-                study = load_study(study, output=output)
-            elif output is not None:
-                study.output = Path(output)
-            part = study.cases if slice_spec is None else study.slice(*parse_slice(slice_spec))
-            payload = ("ok", study, [sc.index for sc in part])
-        except InputError as err:
-            payload = ("error", str(err), None)
-    payload = comm.bcast(payload, root=0)
-    if payload[0] == "error":
-        raise InputError(payload[1], echo=comm.Get_rank() == 0)
-    _, study, part_idx = payload
+
+    def decide() -> tuple[Study, list[int]]:
+        nonlocal study
+        if not isinstance(study, Study):
+            study = load_study(study, output=output)
+        elif output is not None:
+            study.output = Path(output)
+        part = study.cases if slice_spec is None else study.slice(*parse_slice(slice_spec))
+        return study, [sc.index for sc in part]
+
+    study, part_idx = decided_on_root(comm, decide)
     return study, [study.cases[i] for i in part_idx]
 
 
@@ -388,27 +384,23 @@ def _plan(
     problem is an :class:`InputError` on every rank. Rank 0 also gets the
     folder's :class:`~chaints.store.Results` as they were.
     """
-    payload: Any = None
     results = None
-    if comm.Get_rank() == 0:
-        try:
-            check_output(study.output)
-            for case in _solver_variants(part):
-                check_solver_options(case, petsc_args)
-            study.output.mkdir(parents=True, exist_ok=True)
-            adopt_flat_layout(study.output)
-            write_study_file(study)
-            clean_stale(study, part)
-            results = Results(study)
-            todo = [sc for sc in by_cost(part) if restart or not results.done(sc)]
-            check_output(study.output, estimate_bytes(study, todo))
-            payload = ("ok", [sc.index for sc in todo])
-        except (InputError, WriteError) as err:
-            payload = ("error", str(err))
-    payload = comm.bcast(payload, root=0)
-    if payload[0] == "error":
-        raise InputError(payload[1], echo=comm.Get_rank() == 0)
-    todo_idx = payload[1]
+
+    def decide() -> list[int]:
+        nonlocal results
+        check_output(study.output)
+        for case in _solver_variants(part):
+            check_solver_options(case, petsc_args)
+        study.output.mkdir(parents=True, exist_ok=True)
+        adopt_flat_layout(study.output)
+        write_study_file(study)
+        clean_stale(study, part)
+        results = Results(study)
+        todo = [sc for sc in by_cost(part) if restart or not results.done(sc)]
+        check_output(study.output, estimate_bytes(study, todo))
+        return [sc.index for sc in todo]
+
+    todo_idx = decided_on_root(comm, decide, errors=(InputError, WriteError))
     if comm.Get_rank() == 0:
         where = "" if slice_spec is None else f" (slice {slice_spec})"
         size = comm.Get_size()
@@ -458,10 +450,9 @@ def _execute(
         interrupt.request(interrupt.WRITE_REFUSED)
     if prog is not None:
         prog.close()
-    if comm.Get_size() == 1:
-        return records, interrupt.requested(), refused
     signum = agreed_stop(comm)
-    refused = next((r for r in comm.allgather(refused) if r), None)
+    if comm.Get_size() > 1:
+        refused = next((r for r in comm.allgather(refused) if r), None)
     return records, signum, refused
 
 

@@ -183,3 +183,16 @@ def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
         r = chaints("sweep", study, "-o", out, ranks=2, timeout=120)
         assert r.returncode == 0, r.stderr
         assert f"8 cases, {kept} already done, {8 - kept} to run" in r.stderr
+
+
+@pytest.mark.parametrize("ranks", [None, 2])
+def test_a_sweep_output_folder_the_file_system_cannot_name_is_refused(tiny, tmp_path, ranks):
+    r = chaints("sweep", tiny, "-o", tmp_path / ("y" * 300), ranks=ranks, timeout=120)
+    assert r.returncode == 2
+    assert "more than the file system allows (255): use a shorter name" in one_line(r)
+    (tmp_path / "afile").write_text("")
+    r = chaints("sweep", tiny, "-o", tmp_path / "afile" / "out", ranks=ranks, timeout=120)
+    assert r.returncode == 2
+    assert one_line(r).endswith(
+        f"{tmp_path / 'afile'} exists and is not a folder: cannot create out inside it"
+    )
