@@ -6,7 +6,7 @@
 
 Each case (studies/paper_<name>.yaml, ``t_end`` 0.7 s by default) runs through
 ``chaints.problem.integrate`` as shipped (BDF5, safety 0.3, rtol 1e-6, atol
-1e-8, LU, events). The script wraps ``problem._create_ts`` to attach its own
+1e-8, LU, events). The script wraps ``problem.create_ts`` to attach its own
 TS monitor to the TS integrate builds (PETSc calls it before chaints'
 Recorder), and turns on ``-ts_adapt_monitor``, whose lines (C stdout,
 captured at the file-descriptor level) give every attempt: accepted or
@@ -260,9 +260,9 @@ def run(case) -> dict:
     """Integrate ``case`` with the monitor attached; returns the per-step arrays and the parse."""
     X0, _ = solve_equilibrium(case)
     holder = {}
-    original = problem._create_ts
+    original = problem.create_ts
 
-    def create_ts(case_, prob):
+    def with_monitor(case_, prob):
         ts = original(case_, prob)
         holder["mon"] = mon = StepMonitor(case_, prob)
         ts.setMonitor(mon)
@@ -270,13 +270,13 @@ def run(case) -> dict:
 
     opts = PETSc.Options()
     opts.setValue("ts_adapt_monitor", "")
-    problem._create_ts = create_ts
+    problem.create_ts = with_monitor
     t0 = time.perf_counter()
     try:
         with CapturedStdout() as cap:
             traj = problem.integrate(case, X0)
     finally:
-        problem._create_ts = original
+        problem.create_ts = original
         opts.delValue("ts_adapt_monitor")
     wall = time.perf_counter() - t0
     mon = holder["mon"]

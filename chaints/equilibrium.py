@@ -100,18 +100,34 @@ def _matrix(st: _Statics) -> PETSc.Mat:
     return J
 
 
+def newton_solver() -> PETSc.SNES:
+    """The rest shape's Newton (prefix ``eq_``): line search, direct LU; no callbacks yet."""
+    snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
+    snes.setOptionsPrefix("eq_")
+    snes.setType("newtonls")
+    snes.getKSP().setType("preonly")
+    snes.getKSP().getPC().setType("lu")
+    return snes
+
+
+def pseudo_solver() -> PETSc.TS:
+    """The rest shape's TSPSEUDO (prefix ``eq_``), direct LU; no callbacks yet."""
+    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
+    ts.setOptionsPrefix("eq_")
+    ts.setType(PETSc.TS.Type.PSEUDO)
+    ts.getSNES().getKSP().setType("preonly")
+    ts.getSNES().getKSP().getPC().setType("lu")
+    return ts
+
+
 def _newton(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     """Line-search Newton on the analytic tangent; returns (SNES reason, iterations)."""
     n = 2 * (st.ne - 1)
     J = _matrix(st)
-    snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
-    snes.setOptionsPrefix("eq_")
+    snes = newton_solver()
     snes.setFunction(st.residual, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
     snes.setJacobian(st.jacobian, J, J)
-    snes.setType("newtonls")
     snes.setTolerances(rtol=0.0, atol=0.1 * RESIDUAL_TOL, stol=0.0, max_it=100)
-    snes.getKSP().setType("preonly")
-    snes.getKSP().getPC().setType("lu")
     snes.setFromOptions()
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     snes.solve(None, U)
@@ -123,9 +139,7 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     """Pseudo-transient continuation (TSPSEUDO) on u' = f(u): robust where Newton stalls."""
     n = 2 * (st.ne - 1)
     J = _matrix(st)
-    ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
-    ts.setOptionsPrefix("eq_")
-    ts.setType(PETSc.TS.Type.PSEUDO)
+    ts = pseudo_solver()
 
     def ifunction(ts_, t, U, Udot, F):
         st.residual(None, U, F)
@@ -146,8 +160,6 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     ts.setTimeStep(1e-6)
     ts.setMaxTime(1e30)
     ts.setMaxSteps(5000)
-    ts.getSNES().getKSP().setType("preonly")
-    ts.getSNES().getKSP().getPC().setType("lu")
     ts.setFromOptions()
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     ts.solve(U)

@@ -178,7 +178,7 @@ def restore_options(before: dict[str, str]) -> None:
         opts.delValue(name)
 
 
-def _create_ts(case: Case, prob: ChainProblem) -> PETSc.TS:
+def create_ts(case: Case, prob: ChainProblem) -> PETSc.TS:
     """The TS with the case's settings; the options database (``petsc:``, command line) wins."""
     ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
     ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
@@ -215,7 +215,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     wall = WallLimit(case.max_wall)
     prob = ChainProblem(case)
     chain = prob.chain
-    ts = _create_ts(case, prob)
+    ts = create_ts(case, prob)
     recorder = Recorder(
         case.fps,
         chain.observe,

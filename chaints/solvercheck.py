@@ -4,7 +4,7 @@ PETSc ignores an option nobody asks for (``-ts_typo 3``) and reports a bad
 type name (``-ts_adapt_type bogus``) only once the TS is set up, in the
 middle of a run. :func:`check_solver_options` builds the case's TS the way
 :func:`chaints.problem.integrate` does (its :func:`~chaints.problem.push_options`,
-:func:`~chaints.problem.ChainProblem` and :func:`~chaints.problem._create_ts`, on
+:func:`~chaints.problem.ChainProblem` and :func:`~chaints.problem.create_ts`, on
 the same case with :data:`CHECK_ELEMENTS` elements), plus the rest-shape
 solvers' SNES and TSPSEUDO under the prefix ``eq_``, calls setFromOptions and
 setUp, and then asks the options database which of the options given (the
@@ -23,9 +23,10 @@ from collections.abc import Sequence
 from petsc4py import PETSc
 
 from .case import Case
+from .equilibrium import newton_solver, pseudo_solver
 from .errors import InputError
 from .options import split_petsc_args
-from .problem import ChainProblem, _create_ts, push_options, restore_options
+from .problem import ChainProblem, create_ts, push_options, restore_options
 
 #: elements of the small copy of the case whose solvers are set up (the least a case allows)
 CHECK_ELEMENTS = 3
@@ -108,24 +109,16 @@ def _petsc_message(err: PETSc.Error) -> str:
 def _set_up(case: Case) -> None:
     """The case's TS and the rest shape's solvers, set up from the options; nothing solved."""
     prob = ChainProblem(case)
-    ts = _create_ts(case, prob)
+    ts = create_ts(case, prob)
     # integrate() adds TS events (TSSetEventHandler reads the -ts_event_* options)
     ts.setEventHandler([0], [False], lambda ts_, t, U, fvalue: None, None)
     ts.setFromOptions()
     ts.setSolution(PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF))
     ts.setUp()
     # the rest shape (chaints.equilibrium): a Newton SNES and a TSPSEUDO, prefix eq_
-    snes = PETSc.SNES().create(comm=PETSc.COMM_SELF)
-    snes.setOptionsPrefix("eq_")
-    snes.setType("newtonls")
-    snes.getKSP().setType("preonly")
-    snes.getKSP().getPC().setType("lu")
+    snes = newton_solver()
     snes.setFromOptions()
-    pseudo = PETSc.TS().create(comm=PETSc.COMM_SELF)
-    pseudo.setOptionsPrefix("eq_")
-    pseudo.setType(PETSc.TS.Type.PSEUDO)
-    pseudo.getSNES().getKSP().setType("preonly")
-    pseudo.getSNES().getKSP().getPC().setType("lu")
+    pseudo = pseudo_solver()
     pseudo.setFromOptions()
     for obj in (ts, snes, pseudo):
         obj.destroy()
