@@ -112,15 +112,15 @@ def build(
     ds = _summary_dataset(study, found, times, history, petsc_options, results.damaged)
     # a refused write (netCDF-C's "HDF error" included) is atomic_path's WriteError
     with atomic_path(out) as tmp:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(ds))
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
         coordinates = " ".join(str(k) for k in ds.coords if k not in ds.dims)
         _append_series(tmp, study, results, found, times, coordinates)
     return out
 
 
-def _encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
+def cf_encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
     """Fletcher-32 on every numeric array variable (chunked); no _FillValue on coordinates
-    (CF 2.5.1; xarray gives float variables one)."""
+    (CF 2.5.1; xarray gives float variables one). The sweep's dataset and a fit's report."""
     out: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
         enc: dict[str, Any] = {"_FillValue": None} if name in ds.coords else {}

@@ -32,6 +32,7 @@ import xarray as xr
 
 from . import __version__, casefile
 from .atomicfile import atomic_path
+from .dataset import cf_encoding
 from .fitspec import OFFSET, FitSpec
 from .provenance import history_line
 from .quantities import PARAMETERS
@@ -218,6 +219,5 @@ def write(
     }
     ds = xr.Dataset(v, coords=coords, attrs=attrs)
     with atomic_path(path) as tmp:
-        encoding = {c: {"_FillValue": None} for c in ds.coords}
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
     return Path(path)
