@@ -52,11 +52,14 @@ def _add_run(sub) -> None:
 
 
 def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    from .box import outside_box
     from .case import load_case
     from .paths import check_output_path
 
     case = load_case(args.case)
     out = check_output_path(args.output or args.case.with_suffix(".h5"))
+    for line in outside_box(case):  # still run: the schema's hard limits are what refuses
+        print(f"chaints: warning: {args.case}: {line}", file=sys.stderr)
     init(petsc_args)
     from .run import run_case
     from .solvercheck import check_solver_options

@@ -5,7 +5,8 @@ guess two vertical strands joined by a half circle of diameter d_o (or the
 catenary for wide openings), solve the gap-free chain, then the full model
 from that solution, each with PETSc SNES (line-search Newton) on the analytic
 tangent stiffness, and pseudo-transient continuation (TSPSEUDO) where Newton
-stalls, finished by Newton from TSPSEUDO's result.
+stalls, finished by Newton from TSPSEUDO's result. Where that fails, a
+continuation in the axial stiffness and the play (:func:`_continuation`).
 """
 
 from __future__ import annotations
@@ -21,10 +22,42 @@ from .case import Case
 from .reasons import SNES_REASONS, TS_REASONS
 
 RESIDUAL_TOL = 1e-8  # N, max-norm
+#: the residual's rounding floor is about K eps_mach |x| (an element length rounded to one
+#: ulp of the node positions, times the stiffest wall K): 1.7e-8 N measured at k_c = 1e8 N/m,
+#: L = 1.512 m; this many times K eps_mach L is accepted where it exceeds RESIDUAL_TOL
+ROUNDING = 8.0
+#: but never more than this fraction of a bead's weight m g: beyond it (k_c = 1e30: 1e15 N)
+#: the chain is too stiff for double precision and the case fails, saying so
+MAX_IMBALANCE = 1e-3
+#: axial stiffness (N/m, per element) of the continuation's first chain (solve_equilibrium)
+SOFT_STIFFNESS = 1e5
+#: fractions of the play the continuation solves on the way to the full play
+GAP_STEPS = (0.01, 0.1, 0.3)
 
 
 class EquilibriumError(RuntimeError):
-    """The static solve did not reach RESIDUAL_TOL."""
+    """The static solve did not reach its tolerance (:func:`residual_tolerance`)."""
+
+
+def residual_tolerance(case: Case) -> float:
+    """The rest shape's target residual (N, max norm): RESIDUAL_TOL, or the rounding floor.
+
+    The floor ROUNDING eps_mach K L (K the stiffer wall, per element as the kernels
+    use it) exceeds 1e-8 N above k_c of about 4e6 N/m; a chain whose floor is more
+    than MAX_IMBALANCE of a bead's weight is refused with an EquilibriumError.
+    """
+    params = case.model_params()
+    stiff = max(params["k_c"], params["k_contact"])
+    floor = ROUNDING * np.finfo(float).eps * stiff * case.length
+    weight = case.mass / case.n_elements * case.g
+    if floor > MAX_IMBALANCE * weight:
+        raise EquilibriumError(
+            f"static equilibrium not attempted: the axial stiffness {stiff:.3g} N/m per "
+            f"element puts the residual's rounding floor at {floor:.3g} N, more than "
+            f"{MAX_IMBALANCE:g} of a bead's weight ({weight:.3g} N) in double precision; "
+            'lower k_c (k_contact) (docs/model.md, "Parameter box")'
+        )
+    return max(RESIDUAL_TOL, floor)
 
 
 def initial_guess(case: Case) -> np.ndarray:
@@ -53,8 +86,9 @@ def initial_guess(case: Case) -> np.ndarray:
 class _Statics:
     """Residual -f(x, 0) and tangent -df/dx on the positions of nodes 1..NE-1."""
 
-    def __init__(self, case: Case, p: np.ndarray, X: np.ndarray) -> None:
+    def __init__(self, case: Case, p: np.ndarray, X: np.ndarray, tol: float) -> None:
         self.ne = ne = case.n_elements
+        self.tol = tol
         self.p = p
         self.m = model.lumped_masses(case.mass, ne)
         self.X = X.copy()
@@ -127,7 +161,7 @@ def _newton(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     snes = newton_solver()
     snes.setFunction(st.residual, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
     snes.setJacobian(st.jacobian, J, J)
-    snes.setTolerances(rtol=0.0, atol=0.1 * RESIDUAL_TOL, stol=0.0, max_it=100)
+    snes.setTolerances(rtol=0.0, atol=0.1 * st.tol, stol=0.0, max_it=100)
     snes.setFromOptions()
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     snes.solve(None, U)
@@ -151,7 +185,7 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
 
     def monitor(ts_, step, t, U):
         st.set_free(U.getArray(readonly=True))
-        if st.max_residual() <= 0.1 * RESIDUAL_TOL:
+        if st.max_residual() <= 0.1 * st.tol:
             ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
 
     ts.setIFunction(ifunction, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
@@ -160,6 +194,9 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     ts.setTimeStep(1e-6)
     ts.setMaxTime(1e30)
     ts.setMaxSteps(5000)
+    # a failed step ends the solve with a reason (not PETSc error 91, "not converged")
+    ts.setMaxSNESFailures(-1)
+    ts.setErrorIfStepFails(False)
     ts.setFromOptions()
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     ts.solve(U)
@@ -167,10 +204,10 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     return ts.getConvergedReason(), ts.getStepNumber()
 
 
-def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
+def _solve(case: Case, p: np.ndarray, X: np.ndarray, tol: float) -> tuple[np.ndarray, dict]:
     """Newton from ``X``; where it fails, TSPSEUDO, then Newton again from where TSPSEUDO
     stopped: TSPSEUDO ends on its own relative criterion, at times just above
-    RESIDUAL_TOL (1.02e-8 N at NE = 8, d_o = 0.087 m), from where Newton converges."""
+    the tolerance (1.02e-8 N at NE = 8, d_o = 0.087 m), from where Newton converges."""
     tried = []
     start = X
     for name, method, names in (
@@ -178,13 +215,13 @@ def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
         ("pseudo", _pseudo, TS_REASONS),
         ("pseudo+newtonls", _newton, SNES_REASONS),
     ):
-        st = _Statics(case, p, start)
+        st = _Statics(case, p, start, tol)
         code, its = method(st, start)
         reason = names.get(code, str(code))
         res = st.max_residual()
         info = {"method": name, "iterations": its, "residual": res, "reason": reason}
         finite = bool(np.all(np.isfinite(st.X)))
-        if res <= RESIDUAL_TOL and finite:
+        if res <= tol and finite:
             return st.X.copy(), info
         tried.append(f"{name}: reason {reason}, max residual {res:.3g} N after {its} iterations")
         if name == "pseudo":
@@ -195,11 +232,53 @@ def _solve(case: Case, p: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, dict]:
 
 
 def solve_equilibrium(case: Case) -> tuple[np.ndarray, dict]:
-    """Rest shape (NE+1, 2) with O at (0, 0) and P at (d_o, 0); residual <= 1e-8 N."""
+    """Rest shape (NE+1, 2) with O at (0, 0) and P at (d_o, 0); residual <= 1e-8 N
+    (or the rounding floor of a stiff chain: :func:`residual_tolerance`).
+
+    Where the stages from the guess fail, a continuation takes over
+    (:func:`_continuation`); cases the stages solve are not touched by it.
+    """
     params = case.model_params()
+    tol = residual_tolerance(case)
     X = initial_guess(case)
+    try:
+        stages: dict = {}
+        if params["gap"] > 0.0:
+            X, stages["gap_free"] = _solve(case, model.pack({**params, "gap": 0.0}), X, tol)
+        X, stages["full"] = _solve(case, model.pack(params), X, tol)
+        return X, stages
+    except EquilibriumError as err:
+        direct = err
+    try:
+        return _continuation(case, params, initial_guess(case), tol)
+    except EquilibriumError as err:
+        raise EquilibriumError(f"{direct}; by continuation: {err}") from None
+
+
+def _continuation(case: Case, params: dict, X: np.ndarray, tol: float) -> tuple[np.ndarray, dict]:
+    """The rest shape by stiffness and play continuation, each stage from the last.
+
+    1. ``soft``: walls at :data:`SOFT_STIFFNESS` (if stiffer), no play. On a coarse
+       chain with a narrow opening the guess's elements across the fold are chords
+       far shorter than l0 (0.09 l0 at NE = 9, d_o = 0.015 m), and a stiff wall
+       (k_c 2.7e7 N/m) pushes them apart with forces Newton cannot follow.
+    2. ``gap_free``: the real walls, no play.
+    3. ``gap*F``: the play ramped by :data:`GAP_STEPS`, then ``full``. A soft chain
+       (k_c 2.7e4 N/m) whose stretch is a tenth of a small play (7e-5 m) sits near
+       the double well's barrier, and the full play at once sends Newton and
+       TSPSEUDO to the other well (NE = 37, c_c 0.072).
+    """
     stages = {}
+    if max(params["k_c"], params["k_contact"]) > SOFT_STIFFNESS:
+        soft = {**params, "gap": 0.0, "k_c": SOFT_STIFFNESS, "k_contact": SOFT_STIFFNESS}
+        X, stages["soft"] = _solve(case, model.pack(soft), X, tol)
+    steps = GAP_STEPS if params["gap"] > 0.0 else ()
+    X, stages["gap_free"] = _solve(case, model.pack({**params, "gap": 0.0}), X, tol)
+    for f in steps:
+        gap = {**params, "gap": f * params["gap"]}
+        X, stages[f"gap*{f:g}"] = _solve(case, model.pack(gap), X, tol)
     if params["gap"] > 0.0:
-        X, stages["gap_free"] = _solve(case, model.pack({**params, "gap": 0.0}), X)
-    X, stages["full"] = _solve(case, model.pack(params), X)
+        X, stages["full"] = _solve(case, model.pack(params), X, tol)
+    else:
+        stages["full"] = stages.pop("gap_free")
     return X, stages

@@ -43,6 +43,7 @@ from mpi4py import MPI
 from . import casefile, interrupt, metrics, options
 from .atomicfile import WriteError
 from .batchjob import end_time
+from .box import box_summary
 from .case import Case
 from .dataset import build
 from .errors import InputError, Interrupted, OutputError
@@ -411,6 +412,8 @@ def _plan(
             file=sys.stderr,
             flush=True,
         )
+        for line in box_summary(part, study.sweep):  # run anyway: the user is told
+            print(f"chaints: warning: {study.name}: {line}", file=sys.stderr, flush=True)
     return [study.cases[i] for i in todo_idx], results
 
 

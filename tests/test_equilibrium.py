@@ -5,7 +5,14 @@ import pytest
 
 from chaints import model
 from chaints.case import Case
-from chaints.equilibrium import RESIDUAL_TOL, EquilibriumError, initial_guess, solve_equilibrium
+from chaints.equilibrium import (
+    MAX_IMBALANCE,
+    RESIDUAL_TOL,
+    EquilibriumError,
+    initial_guess,
+    residual_tolerance,
+    solve_equilibrium,
+)
 
 pytestmark = pytest.mark.petsc
 
@@ -108,3 +115,64 @@ def test_coarse_chain_rest_shape_over_the_openings_that_were_lost():
         assert residual(case, X) <= RESIDUAL_TOL, d
         methods.update(stage["method"] for stage in info.values())
     assert "pseudo+newtonls" in methods  # the finishing Newton is what saves them
+
+
+def test_a_stiff_chain_is_solved_to_its_rounding_floor():
+    """k_c 1e8 N/m: the residual cannot go below about K eps_mach |x| = 1.7e-8 N."""
+    case = Case(k_c=1e8)
+    tol = residual_tolerance(case)
+    assert RESIDUAL_TOL < tol < MAX_IMBALANCE * case.mass / case.n_elements * case.g
+    X, _ = solve_equilibrium(case)
+    assert residual(case, X) <= tol
+    assert residual_tolerance(Case()) == RESIDUAL_TOL  # the paper's chain: 1e-8 N
+
+
+def test_a_chain_too_stiff_for_double_precision_fails_with_one_line():
+    """k_c 1e30 ended with PETSc's bare "error code 91" from TSPSEUDO's failed step."""
+    with pytest.raises(EquilibriumError) as err:
+        solve_equilibrium(Case(k_c=1e30))
+    message = str(err.value)
+    assert "\n" not in message and "error code" not in message
+    assert "axial stiffness 1e+30 N/m" in message and "lower k_c" in message
+
+
+#: rest shapes the stages from the guess lose and the continuation finds (studies/robustness.yaml)
+CONTINUED = [
+    # a coarse chain, a narrow opening, stiff walls: the guess's chords across the fold
+    dict(
+        n_elements=9,
+        opening=0.0154561527121,
+        gap=0.00211536160882,
+        c_c=0.0484919574039,
+        c_d=0.00016037609872,
+        k_d=5016338.01153,
+        k_c=27490538.6313,
+    ),
+    dict(
+        n_elements=8,
+        opening=0.0880546754792,
+        gap=0.000124741971288,
+        c_c=0.0189686613508,
+        c_d=0.00965163208016,
+        k_d=13173156.904,
+        k_c=31108464.4692,
+    ),
+    # a soft chain with a small play and stiff bending: the play ramped
+    dict(
+        n_elements=37,
+        opening=0.0399916029894,
+        gap=7.22119406815e-05,
+        c_c=0.0720966945641,
+        c_d=0.00398109141196,
+        k_d=207290.937228,
+        k_c=27484.5234314,
+    ),
+]
+
+
+@pytest.mark.parametrize("values", CONTINUED, ids=["NE9", "NE8", "NE37"])
+def test_continuation_finds_the_rest_shapes_the_stages_lose(values):
+    case = Case(**values)
+    X, info = solve_equilibrium(case)
+    assert residual(case, X) <= RESIDUAL_TOL
+    assert "gap*0.01" in info and info["full"]["residual"] <= RESIDUAL_TOL

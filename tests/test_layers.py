@@ -25,7 +25,7 @@ LAYERS = {
         "interrupt",
         "paths",
     ],
-    "schema": ["case", "study"],
+    "schema": ["case", "box", "study"],
     "numerics": [
         "model",
         "state",
