@@ -130,7 +130,14 @@ BOX: dict[str, Bound] = {
     "rtol": Bound(
         1e-10, 1e-4, "", "the reference runs' tolerance", "the continuum test's (BDF2, rtol 1e-4)"
     ),
-    "atol": Bound(1e-12, 1e-6, "", "rtol / 100 at rtol 1e-10", "rtol / 100 at rtol 1e-4"),
+    "atol": Bound(1e-12, 1e-6, "m", "rtol / 100 at rtol 1e-10", "rtol / 100 at rtol 1e-4"),
+    "atol_velocity": Bound(
+        1e-8,
+        1e-6,
+        "m/s",
+        "the precision of the velocities at n < 1 (below it the steps shrink without end)",
+        "rtol / 100 at rtol 1e-4",
+    ),
 }
 
 #: numeric keys that control the run, not its result: any value the schema takes

@@ -24,6 +24,11 @@ from .yamlfile import read_yaml
 FRAME_TOLERANCE = 1e-12
 #: most frames a case may write (t_end fps + 1): each holds every node's state
 MAX_FRAMES = 10**6
+#: m/s: the velocities' absolute tolerance never goes below this unless ``atol_velocity`` says
+#: so. At n < 1 the stuck axial dashpots (slope k_d eps^(n-1) / v_ref, 1e10 N s/m at n = 0)
+#: fix the velocities only to about 1e-8 m/s in double precision; tighter, the error
+#: estimate sees rounding and the steps shrink without end (benchmarks/README.md, issue 13)
+VELOCITY_ATOL_FLOOR = 1e-8
 #: what an empty case file is told
 EMPTY_CASE = "empty case file: give at least one key, e.g. opening: 0.045"
 
@@ -70,6 +75,9 @@ class Case(BaseModel):
     ts_type: str = Field("bdf", min_length=1)
     rtol: float = Field(1e-6, gt=0)
     atol: float = Field(1e-8, gt=0)
+    atol_velocity: float | None = Field(
+        None, gt=0, description="defaults to max(atol, VELOCITY_ATOL_FLOOR)"
+    )
     max_steps: int = Field(500000, gt=0)
     max_wall: float | None = Field(None, gt=0)
     petsc: dict[str, str | int | float | bool] = Field(default_factory=dict)
@@ -125,13 +133,26 @@ class Case(BaseModel):
     def resolved(self) -> dict[str, Any]:
         """Every key with the value given or defaulted (``k_contact`` resolved).
 
+        ``atol_velocity`` is left out when not given, so that the case hashes
+        of studies from before the key (:func:`chaints.study.case_hash`) stay
+        the same; its value is :meth:`velocity_atol`.
         ``Case(**case.resolved())`` is the same case; the values the kernels
         use are :meth:`model_params`.
         """
         out = self.model_dump()
         if out["k_contact"] is None:
             out["k_contact"] = self.k_c
+        if out["atol_velocity"] is None:
+            del out["atol_velocity"]
         return out
+
+    def velocity_atol(self, atol: float | None = None) -> float:
+        """Absolute tolerance of the velocities (m/s): ``atol_velocity`` if given, else
+        max(atol, :data:`VELOCITY_ATOL_FLOOR`), ``atol`` the positions' (m; the case's
+        unless the solver was given another, e.g. ``-ts_atol``)."""
+        if self.atol_velocity is not None:
+            return self.atol_velocity
+        return max(self.atol if atol is None else atol, VELOCITY_ATOL_FLOOR)
 
     def replace(self, **changes: Any) -> Case:
         """This case with ``changes`` applied, validated like a case file (errors: InputError)."""

@@ -219,10 +219,10 @@ def _summary_dataset(
     )
     # the other resolved parameters: scalar when constant, else over the sweep's dimensions
     resolved = [sc.case.resolved() for sc in cases]
-    for key in resolved[0]:
+    for key in dict.fromkeys(k for r in resolved for k in r):  # atol_velocity: where given
         if key in study.sweep:
             continue
-        vals = [r[key] for r in resolved]
+        vals = [r.get(key) for r in resolved]
         if all(v == vals[0] for v in vals):
             coords[key] = xr.Variable((), _parameter_value(vals[0]), parameter_attrs(key))
         else:  # follows a swept key (k_contact defaults to k_c)

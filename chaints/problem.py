@@ -136,6 +136,12 @@ SOLVER_DEFAULTS = {
     # Events resolved below 1 ns left BDF with step ratios of 1e-3 and a
     # blown-up next step (T2, at the speed peak); 1 ns is far below a frame.
     "ts_event_dt_min": 1e-9,
+    # At t ~ 0.5 s a 1e-12 s step is 9000 ulps of t: the history's spacings carry 4
+    # digits. A tight run needs steps that small where a whipping end element
+    # bounces off the lock 2e-9 rad short of pi; below them BDF's error estimate is
+    # rounding, its steps collapsed to 1e-17 s and it ended in NaN (T2 at NE = 30,
+    # n = 0, rtol 1e-10). TSAdapt accepts a step at dt_min whatever its error.
+    "ts_adapt_dt_min": 1e-12,
 }
 BDF_DEFAULTS = {
     # Order 5 with safety 0.3: about 1200 steps on T2, T4, T5 instead of BDF2's
@@ -146,6 +152,16 @@ BDF_DEFAULTS = {
     "ts_adapt_safety": 0.3,
     # A 1 us first step after an event keeps BDF5's history consistent there.
     "ts_event_post_event_step": 1e-6,
+}
+#: below this n, BDF's Newton steps go through the critical-point line search
+COULOMB_LIKE_N = 0.1
+COULOMB_LIKE_DEFAULTS = {
+    # Full Newton steps overshoot the stick-slip corner of S_n, whose slope there is
+    # eps^(n-1): at n = 0 the line search cuts the SNES failures from ~620 to ~80 and
+    # the Newton iterations by 28-32 % (T2, T4, T5). It buys nothing from n = 0.1 up
+    # and costs 10 % at n = 0.5 and 1. Backtracking (bt) gains as much on T2 but made
+    # a stiffer Coulomb-like case (NE 207, eps 3.3e-4, k_d 6.9e7) 7x slower.
+    "snes_linesearch_type": "cp",
 }
 
 
@@ -162,6 +178,8 @@ def push_options(case: Case) -> dict[str, str]:
     defaults = dict(SOLVER_DEFAULTS)
     if ts_type == "bdf":
         defaults.update(BDF_DEFAULTS)
+        if case.n < COULOMB_LIKE_N:
+            defaults.update(COULOMB_LIKE_DEFAULTS)
     for key, value in {**defaults, **case.petsc}.items():
         name = key.lstrip("-")
         if not opts.hasName(name):
@@ -193,13 +211,26 @@ def create_ts(case: Case, prob: ChainProblem) -> PETSc.TS:
     ts.setMaxSNESFailures(-1)
     ts.setErrorIfStepFails(False)
     ts.setType(case.ts_type)
-    # Full Newton steps ("none", formerly "basic"): the stage predictors are good, and
-    # backtracking made ARKIMEX on T2 take 3257 rejections and 43 s instead of 169 and
-    # 4.6 s (BDF unchanged).
+    # Full Newton steps ("none", formerly "basic") unless the options say otherwise
+    # (COULOMB_LIKE_DEFAULTS do): backtracking made ARKIMEX on T2 take 3257 rejections and 43 s
+    # instead of 169 and 4.6 s.
     ts.getSNES().getLineSearch().setType(PETSc.SNESLineSearch.Type.NONE)
-    ts.setTolerances(rtol=case.rtol, atol=case.atol)
+    _set_tolerances(ts, case, prob.size)
     ts.setMaxSteps(case.max_steps)
     return ts
+
+
+def _set_tolerances(ts: PETSc.TS, case: Case, size: int) -> None:
+    """rtol for all unknowns; atol on the positions (``-ts_atol`` wins over ``atol``) and
+    :meth:`Case.velocity_atol` on the velocities: a vector atol only where the two differ."""
+    atol = PETSc.Options().getReal("ts_atol", case.atol)
+    v_atol = case.velocity_atol(atol)
+    if v_atol == atol:
+        ts.setTolerances(rtol=case.rtol, atol=atol)
+        return
+    vec = PETSc.Vec().createSeq(size, comm=PETSc.COMM_SELF)
+    vec.setArray(np.where(state.is_velocity(size), v_atol, atol))
+    ts.setTolerances(rtol=case.rtol, atol=vec)
 
 
 def integrate(case: Case, X0: np.ndarray) -> Trajectory:

@@ -32,7 +32,8 @@ PARAMETERS: dict[str, tuple[str, str]] = {
     "fps": ("s-1", "output frame rate"),
     "ts_type": ("", "PETSc TS type"),
     "rtol": ("1", "relative tolerance of the time integrator"),
-    "atol": ("1", "absolute tolerance of the time integrator"),
+    "atol": ("m", "absolute tolerance of the time integrator on the positions"),
+    "atol_velocity": ("m s-1", "absolute tolerance of the time integrator on the velocities"),
     "max_steps": ("1", "maximum number of time steps"),
     "max_wall": ("s", "maximum wall time of the run"),
 }

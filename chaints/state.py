@@ -55,6 +55,11 @@ def jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
         coo[nk + 4 * ne + k] = shift * m[1 + k // 2]  # m dvdot/dv
 
 
+def is_velocity(size: int) -> np.ndarray:
+    """Which of the ``size`` unknowns are velocities (``vx``, ``vy`` of each node)."""
+    return np.arange(size) % 4 >= 2
+
+
 def coo_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of the Jacobian's COO entries; -1 (ignored by PETSc) for pinned node 0.
 

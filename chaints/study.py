@@ -710,7 +710,7 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
         label = ", ".join(f"{k}={v!r}" for k, v in values.items())
         case = make_case({**study.base, **values}, source=f"{study.source}: {what} case {label}")
         res = case.resolved()
-        coords = {k: res[k] for k in keys}
+        coords = {k: res.get(k) for k in keys}  # atol_velocity: absent when null
         if study.combine == "product":
             for k, i in zip(keys, idx, strict=True):
                 resolved[k][i] = coords[k]

@@ -193,6 +193,78 @@ def test_t2_fall_time_agrees_with_an_independent_implementation():
     assert 0.85 < bdf.metrics["fall_ratio"] < 0.95  # the paper: about 0.5 s, ratio about 0.9
 
 
+def _tip_error_to_fall(run, ref) -> float:
+    """Largest tip distance between two runs' frames up to ``ref``'s t_fall (m)."""
+    k = min(len(run.tip["t"]), len(ref.tip["t"]))
+    upto = ref.tip["t"][:k] <= ref.metrics["t_fall"]
+    return float(np.hypot(*(run.tip["position"][:k][upto] - ref.tip["position"][:k][upto]).T).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("opening", [0.045, 0.087, 0.128], ids=["T2", "T4", "T5"])
+def test_tight_runs_complete_for_every_law(opening):
+    """rtol 1e-10 completes at n = 0, 0.5 and 1 through the whip (NE = 30; NE = 100 in
+    benchmarks/n_cost.py), and the shipped tolerances' frames agree with it to the fall.
+    Before the floors under the velocities' atol and the step (chaints.problem), T2 at
+    n = 0 ended DIVERGED_STEP_REJECTED (NaN) at t = 0.4888 s, in the whip. Measured at
+    NE = 30: shipped vs tight tip 3.3e-7-1.0e-6 m (n = 0), 8.5e-8-1.1e-7 m (n = 0.5),
+    4.0e-8-4.6e-8 m (n = 1); t_fall equal to 1e-7."""
+    for n, tip_tol in ((0.0, 3e-6), (0.5, 3e-7), (1.0, 1e-7)):
+        shipped = Case(n_elements=30, opening=opening, n=n, t_end=0.7)
+        tight = run_case(shipped.replace(rtol=1e-10, atol=1e-12))
+        assert tight.status == "ok", (n, tight.reason)
+        run = run_case(shipped)
+        assert _tip_error_to_fall(run, tight) < tip_tol, n
+        assert run.metrics["t_fall"] == pytest.approx(tight.metrics["t_fall"], rel=1e-6)
+
+
+def test_tight_coulomb_run_through_the_lock_completes():
+    """The case that ended DIVERGED_STEP_REJECTED (last SNES DIVERGED_FUNCTION_NANORINF) at
+    t = 0.478795 s at -ts_rtol 1e-9 -ts_atol 1e-11: its tip element bounces off the lock
+    1.9e-9 rad short of pi, and the velocities were asked for more than rounding allows."""
+    from petsc4py import PETSc
+
+    opts = PETSc.Options()
+    opts["ts_rtol"], opts["ts_atol"] = 1e-9, 1e-11
+    try:
+        res = run_case(Case(n_elements=60, opening=0.07, n=0.0, t_end=0.7))
+    finally:
+        opts.delValue("ts_rtol")
+        opts.delValue("ts_atol")
+    assert res.status == "ok", res.reason
+    assert res.solver["t_reached"] == pytest.approx(0.7)
+
+
+def test_velocities_get_their_own_absolute_tolerance():
+    """atol on the positions, max(atol, 1e-8 m/s) on the velocities unless atol_velocity says
+    otherwise; -ts_atol sets the positions' atol. At the defaults the atol is one number."""
+    from petsc4py import PETSc
+
+    from chaints import problem
+
+    def tolerances(case):
+        before = problem.push_options(case)
+        try:
+            rtol, atol = problem.create_ts(case, problem.ChainProblem(case)).getTolerances()
+        finally:
+            problem.restore_options(before)
+        return rtol, atol if isinstance(atol, float) else atol.getArray().reshape(-1, 4)
+
+    assert tolerances(Case(n_elements=5)) == (1e-6, 1e-8)
+    rtol, atol = tolerances(Case(n_elements=5, rtol=1e-10, atol=1e-12))
+    assert rtol == 1e-10 and atol.shape == (5, 4)
+    assert np.all(atol[:, :2] == 1e-12) and np.all(atol[:, 2:] == 1e-8)
+    _, atol = tolerances(Case(n_elements=5, atol=1e-12, atol_velocity=1e-10))
+    assert np.all(atol[:, 2:] == 1e-10)
+    opts = PETSc.Options()
+    opts["ts_atol"] = 1e-11
+    try:
+        _, atol = tolerances(Case(n_elements=5))
+    finally:
+        opts.delValue("ts_atol")
+    assert np.all(atol[:, :2] == 1e-11) and np.all(atol[:, 2:] == 1e-8)
+
+
 def test_case_petsc_mapping_reaches_the_ts():
     res = run_case(
         Case(
