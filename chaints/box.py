@@ -32,7 +32,7 @@ class Bound:
     units: str
     why_low: str
     why_high: str
-    scale: str | None = None  # the bounds are fractions of this key's value (opening: length)
+    scale: str | None = None  # the bounds are fractions of this Case attribute (opening: length)
 
 
 #: the box; every bound measured at NE = 100 unless it says otherwise (corner runs: CHANGELOG)
@@ -63,10 +63,11 @@ BOX: dict[str, Bound] = {
     ),
     "gap": Bound(
         0.0,
-        3e-3,
+        0.8,
         "m",
         "no play (the continuum test's chain)",
-        "run at NE = 400 (0.8 l0); the schema's gap < l0 still applies",
+        "run at NE = 400 (3 mm); the schema's gap < l0 still applies",
+        scale="element_length",
     ),
     "c1": Bound(1.0, 100.0, "", "run (soft walls)", "run (sharp walls)"),
     "k_d": Bound(

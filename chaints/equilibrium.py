@@ -6,7 +6,9 @@ catenary for wide openings), solve the gap-free chain, then the full model
 from that solution, each with PETSc SNES (line-search Newton) on the analytic
 tangent stiffness, and pseudo-transient continuation (TSPSEUDO) where Newton
 stalls, finished by Newton from TSPSEUDO's result. Where that fails, a
-continuation in the axial stiffness and the play (:func:`_continuation`).
+continuation in the axial stiffness and the play (:func:`_continuation`), and
+last the play closed in the compressed elements of the gap-free shape
+(:func:`closed_play`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ MAX_IMBALANCE = 1e-3
 SOFT_STIFFNESS = 1e5
 #: fractions of the play the continuation solves on the way to the full play
 GAP_STEPS = (0.01, 0.1, 0.3)
+#: Newton steps, and relative misfit at P, of :func:`closed_play`'s rotations (2 reach it)
+CLOSURE_ITERATIONS = 10
+CLOSURE_TOL = 1e-15
 
 
 class EquilibriumError(RuntimeError):
@@ -81,6 +86,35 @@ def initial_guess(case: Case) -> np.ndarray:
     x = c + a * np.arcsinh(s / a + math.sinh(-c / a))
     y = a * np.cosh((x - c) / a) - a * math.cosh(c / a)
     return np.column_stack([x, y])
+
+
+def closed_play(X: np.ndarray, p_free: np.ndarray, gap: float) -> np.ndarray:
+    """The gap-free rest shape ``X`` with the play closed where an element is in compression.
+
+    Each element in compression under ``p_free`` (the gap-free parameters) is shortened
+    by ``gap``, onto the contact wall; the others keep their length. The chain is closed
+    onto P again by the least-squares rotations of its elements, so that no element
+    leaves its wall: spread over the lengths, the misfit (4e-4 m at NE = 152: 2.6e-6 m
+    an element) would push the tensioned elements at the bottom past the taut wall's
+    foot (0.064 delta inside the play, 2e-6 m) into the play.
+    """
+    d = np.diff(X, axis=0)
+    tension = model.element_tension(X, np.zeros_like(X), p_free)
+    lengths = np.linalg.norm(d, axis=1) - np.where(tension < 0.0, gap, 0.0)
+    angles = np.arctan2(d[:, 1], d[:, 0])
+    span = X[-1] - X[0]
+    for _ in range(CLOSURE_ITERATIONS):
+        t = np.column_stack([np.cos(angles), np.sin(angles)])
+        miss = (lengths[:, None] * t).sum(axis=0) - span
+        if np.abs(miss).max() <= CLOSURE_TOL * lengths.sum():
+            break
+        # d(end)/d(angle_e) = l_e perp(t_e): the minimum-norm rotations that close the chain
+        A = (lengths[:, None] * np.column_stack([-t[:, 1], t[:, 0]])).T
+        angles -= A.T @ np.linalg.solve(A @ A.T, miss)
+    t = np.column_stack([np.cos(angles), np.sin(angles)])
+    Y = X[0] + np.vstack([np.zeros(2), np.cumsum(lengths[:, None] * t, axis=0)])
+    Y[0], Y[-1] = X[0], X[-1]
+    return Y
 
 
 class _Statics:
@@ -236,7 +270,8 @@ def solve_equilibrium(case: Case) -> tuple[np.ndarray, dict]:
     (or the rounding floor of a stiff chain: :func:`residual_tolerance`).
 
     Where the stages from the guess fail, a continuation takes over
-    (:func:`_continuation`); cases the stages solve are not touched by it.
+    (:func:`_continuation`, last its closed-play start); cases the stages solve
+    are not touched by it.
     """
     params = case.model_params()
     tol = residual_tolerance(case)
@@ -267,18 +302,39 @@ def _continuation(case: Case, params: dict, X: np.ndarray, tol: float) -> tuple[
        (k_c 2.7e4 N/m) whose stretch is a tenth of a small play (7e-5 m) sits near
        the double well's barrier, and the full play at once sends Newton and
        TSPSEUDO to the other well (NE = 37, c_c 0.072).
+    4. Where the ramp fails, ``full`` from the gap-free shape with the play closed
+       in its compressed elements (:func:`closed_play`; method ``closed+...``). Stiff
+       bending compresses the bottom of the U (11 mN at c_c 0.037, NE = 152), more
+       than the taut wall's smoothed foot holds inside the play (0.014 K delta at
+       c1 = 10: 4 mN at k_c 8.6e3 N/m, delta 3.3e-5 m). Such an element must cross the play to
+       the contact wall, through lengths where dN/dl is -0.1 K: Newton, from either
+       side, stops at the foot (residual 2e-3 N); TSPSEUDO crosses but its growing
+       steps, undamped Newton steps across walls delta / c1 wide, then throw the
+       chain about (residual 1e3 N). Closed at the start, it is 3 Newton steps.
     """
     stages = {}
     if max(params["k_c"], params["k_contact"]) > SOFT_STIFFNESS:
         soft = {**params, "gap": 0.0, "k_c": SOFT_STIFFNESS, "k_contact": SOFT_STIFFNESS}
         X, stages["soft"] = _solve(case, model.pack(soft), X, tol)
-    steps = GAP_STEPS if params["gap"] > 0.0 else ()
-    X, stages["gap_free"] = _solve(case, model.pack({**params, "gap": 0.0}), X, tol)
-    for f in steps:
-        gap = {**params, "gap": f * params["gap"]}
-        X, stages[f"gap*{f:g}"] = _solve(case, model.pack(gap), X, tol)
-    if params["gap"] > 0.0:
-        X, stages["full"] = _solve(case, model.pack(params), X, tol)
-    else:
+    free = model.pack({**params, "gap": 0.0})
+    X, stages["gap_free"] = _solve(case, free, X, tol)
+    if params["gap"] == 0.0:
         stages["full"] = stages.pop("gap_free")
+        return X, stages
+    ramp = dict(stages)
+    try:
+        Y = X
+        for f in GAP_STEPS:
+            gap = {**params, "gap": f * params["gap"]}
+            Y, ramp[f"gap*{f:g}"] = _solve(case, model.pack(gap), Y, tol)
+        Y, ramp["full"] = _solve(case, model.pack(params), Y, tol)
+        return Y, ramp
+    except EquilibriumError as err:
+        ramped = err
+    start = closed_play(X, free, params["gap"])
+    try:
+        X, info = _solve(case, model.pack(params), start, tol)
+    except EquilibriumError as err:
+        raise EquilibriumError(f"{ramped}; from the closed play: {err}") from None
+    stages["full"] = {**info, "method": "closed+" + info["method"]}
     return X, stages

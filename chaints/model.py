@@ -166,6 +166,13 @@ def _bend(X, V, i):
     return theta, thdot, ax, ay, bx, by, la2, lb2, gax, gay, gbx, gby
 
 
+@numba.njit(cache=True, error_model="numpy")
+def bend_angles(X, out):
+    """Turn theta_i (eq. 9) of the interior nodes i = 1..NE-1 into ``out`` (NE-1,)."""
+    for i in range(1, X.shape[0] - 1):
+        out[i - 1] = _bend(X, X, i)[0]
+
+
 # --------------------------------------------------------------------------
 # Forces
 

@@ -102,27 +102,43 @@ class ChainProblem:
             J.assemble()
 
 
-class WallLimit:
-    """TS post-step that ends the run once it has used ``max_wall`` seconds, or on a stop request.
+class StepGuard:
+    """TS post-step that ends the run past ``max_wall``, on a stop request, or on a fold-through.
 
     It stops the TS cleanly (CONVERGED_USER), so the frames so far are kept
-    and the case is recorded as failed with this reason; on a stop request
+    and the case is recorded as failed with ``reason``; on a stop request
     (:func:`chaints.interrupt.requested`) ``interrupted`` says at what time.
+    A fold-through is a bend whose turn went past pi between two steps (atan2
+    wrapped to the other side): the lock 2 c_c tan(theta/2) (eq. 20) stops a
+    whipping element only within about exp(-E / 4 c_c) of pi, which for a
+    weak c_c is below double precision. The state after it is not the model's.
     """
 
-    def __init__(self, max_wall: float | None) -> None:
+    def __init__(self, max_wall: float | None, chain: state.ChainState) -> None:
         self.max_wall = max_wall
         self.start = time.perf_counter()
         self.reason = ""
         self.interrupted = ""
+        self._chain = chain
+        self._theta: np.ndarray | None = None
 
     def __call__(self, ts: PETSc.TS) -> None:
+        theta = self._chain.bend_angles(ts.getSolution().getArray(readonly=True))
+        before, self._theta = self._theta, theta.copy()
+        folded = [] if before is None else np.flatnonzero(np.abs(theta - before) > np.pi)
         if signum := interrupt.requested():
             self.interrupted = f"{interrupt.name(signum)} at t = {ts.getTime():.6g} s"
-            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+        elif len(folded):
+            self.reason = (
+                f"the bend at node {folded[0] + 1} passed through pi at t = {ts.getTime():.6g} s: "
+                "the lock 2 c_c tan(theta/2) did not hold the whip in double precision; "
+                'raise c_c or c_d (docs/model.md, "Parameter box")'
+            )
         elif self.max_wall is not None and time.perf_counter() - self.start > self.max_wall:
             self.reason = f"max_wall {self.max_wall:g} s exceeded at t = {ts.getTime():.6g} s"
-            ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+        else:
+            return
+        ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
 
 
 # Defaults under the case's ``petsc:`` mapping and the command line, chosen by
@@ -243,9 +259,9 @@ def integrate(case: Case, X0: np.ndarray) -> Trajectory:
 
 
 def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
-    wall = WallLimit(case.max_wall)
     prob = ChainProblem(case)
     chain = prob.chain
+    wall = StepGuard(case.max_wall, chain)
     ts = create_ts(case, prob)
     recorder = Recorder(
         case.fps,
@@ -300,8 +316,9 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     )
 
 
-def _outcome(ts: PETSc.TS, wall: WallLimit) -> tuple[str, str]:
-    """("ok", ""), ("failed", why): PETSc's reasons, max_steps, max_wall; or "interrupted"."""
+def _outcome(ts: PETSc.TS, wall: StepGuard) -> tuple[str, str]:
+    """("ok", ""), ("failed", why): PETSc's reasons, max_steps, the guard's (max_wall, a
+    fold-through); or "interrupted"."""
     if wall.interrupted:
         return "interrupted", f"interrupted ({wall.interrupted})"
     if wall.reason:

@@ -99,6 +99,12 @@ def _power(u, p, X, V):
     return model.dissipation_power(X, V, p)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _bend_angles(u, X, V, out):
+    unpack(u, X, V)
+    model.bend_angles(X, out)
+
+
 class ChainState:
     """The chain of one case seen through its state vector: parameters, masses, scratch nodes."""
 
@@ -109,6 +115,7 @@ class ChainState:
         self.X = np.zeros((ne + 1, 2))
         self.V = np.zeros((ne + 1, 2))
         self._f3 = np.zeros((3, 2))
+        self._theta = np.zeros(ne - 1)
 
     @property
     def size(self) -> int:
@@ -143,6 +150,11 @@ class ChainState:
         """|a_tip|, |v_tip|, |F_O|, |F_Ox| and |F_Oy| of the state ``u``."""
         return _observe(u, self.p, self.m, self.X, self.V, self._f3)
 
+    def bend_angles(self, u: np.ndarray) -> np.ndarray:
+        """Turn theta (eq. 9) of each interior node in ``u``, in scratch overwritten next call."""
+        _bend_angles(u, self.X, self.V, self._theta)
+        return self._theta
+
     def power(self, u: np.ndarray) -> float:
         """Power dissipated by the dashpots and drag in the state ``u`` (eqs. 12, 19)."""
         return _power(u, self.p, self.X, self.V)
@@ -174,6 +186,7 @@ def warm_up() -> None:
     )
     chain.observe(u)
     chain.power(u)
+    chain.bend_angles(u)
     model.energies(chain.X, chain.V, chain.p, chain.m)
     model.support_force(chain.X, chain.V, chain.p)
     model.element_tension(chain.X, chain.V, chain.p)

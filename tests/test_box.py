@@ -17,11 +17,11 @@ SMALL = {"n_elements": 20, "t_end": 0.6, "stop_after_fall": 0.005, "fps": 500}
 
 
 def corner(key: str, value: float) -> Case:
-    """A default case with ``key`` at ``value`` (gap: at NE = 400, where l0 is smallest;
+    """A default case with ``key`` at ``value`` (times its scale: opening x length, gap x l0;
     reference_elements: at NE = reference_elements, no rescaling)."""
-    extra = {"gap": {"n_elements": 400}, "reference_elements": {"n_elements": value}}.get(key, {})
-    if key == "opening":
-        value *= Case().length
+    extra = {"reference_elements": {"n_elements": value}}.get(key, {})
+    if BOX[key].scale:
+        value *= getattr(make_case(extra), BOX[key].scale)
     return make_case({**extra, key: value})
 
 
@@ -53,7 +53,8 @@ def outside_cases(key: str) -> list[tuple[float, Case]]:
     if key_kind(key) == "int":
         candidates = [b.low - 1, b.high + 1]
     else:
-        candidates = [b.low / 2, b.high * 2] if b.low > 0 else [b.high * 2]
+        high = b.high * (1.1 if b.scale else 2)  # gap: 0.88 l0 is still a valid play
+        candidates = [b.low / 2, high] if b.low > 0 else [high]
     out = []
     for v in candidates:
         for make in (

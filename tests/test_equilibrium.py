@@ -176,3 +176,42 @@ def test_continuation_finds_the_rest_shapes_the_stages_lose(values):
     X, info = solve_equilibrium(case)
     assert residual(case, X) <= RESIDUAL_TOL
     assert "gap*0.01" in info and info["full"]["residual"] <= RESIDUAL_TOL
+
+
+#: stiff bending, soft walls, small play: the bottom of the U is in compression beyond what
+#: the taut wall holds inside the play, and only the closed-play start finds the rest shape
+CLOSED_PLAY = [
+    # the case that failed (studies' sampling, rounded to 6 digits)
+    dict(
+        n_elements=152,
+        opening=0.158646,
+        n=0.146737,
+        eps=0.0018678,
+        gap=3.3385e-05,
+        c_c=0.037007,
+        c_d=1.16939e-06,
+        k_d=5.60745e07,
+        k_c=8594.55,
+    ),
+    dict(n_elements=400, opening=0.158646, gap=3.3385e-05, c_c=0.1, k_c=8594.55),
+    dict(n_elements=400, opening=0.158646, gap=3.3385e-05, c_c=0.037007, k_c=1000.0),
+    # a narrow opening
+    dict(n_elements=378, opening=0.0102223, gap=3.58485e-05, c_c=0.0243843, k_c=4771.79),
+]
+
+
+@pytest.mark.parametrize("values", CLOSED_PLAY, ids=["NE152", "cc0.1", "kc1e3", "narrow"])
+def test_closed_play_finds_the_compressed_u(values):
+    case = Case(**values)
+    X, info = solve_equilibrium(case)
+    assert residual(case, X) <= RESIDUAL_TOL
+    assert info["full"]["method"].startswith("closed+")
+    np.testing.assert_array_equal(X[0], [0.0, 0.0])
+    np.testing.assert_allclose(X[-1], [case.opening, 0.0], rtol=0, atol=1e-15)
+    assert X[1:-1, 1].max() < 0.0
+    # no element through the contact wall (its smoothed foot: delta / c1), none stretched
+    # past what the chain's whole weight would stretch it
+    lengths = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    l0 = case.length / case.n_elements
+    assert lengths.min() > l0 - case.gap * (1 + 2 / case.c1)
+    assert lengths.max() < l0 + case.mass * case.g / case.k_c

@@ -235,6 +235,32 @@ def test_tight_coulomb_run_through_the_lock_completes():
     assert res.solver["t_reached"] == pytest.approx(0.7)
 
 
+def test_a_bend_folding_through_pi_is_a_recorded_failure(tmp_path):
+    """A lock far too weak for its whip (c_c 1.4e-5, c_d 5.9e-6, NE = 6: below the box) lets
+    the tip's bend pass through pi; with the 1e-12 s step floor the TS would go on with a
+    folded chain and end "ok". The step guard ends it as failed, frames kept."""
+    case = Case(
+        n_elements=6,
+        opening=0.0537591192028,
+        n=0.608074388868,
+        eps=0.0023375250053,
+        gap=0.00027136735724,
+        c_c=1.44910866711e-05,
+        c_d=5.9315834364e-06,
+        k_d=73845.7227156,
+        k_c=1457213.24245,
+        t_end=0.8,
+        fps=500,
+    )
+    res = run_case(case, tmp_path / "fold.h5")
+    assert res.status == "failed"
+    assert res.reason.startswith("the bend at node 4 passed through pi at t = 0.4278"), res.reason
+    assert "raise c_c or c_d" in res.reason
+    assert len(res.tip["t"]) == 214  # the frames up to the fold, 500 fps
+    # a lock that holds (the paper's c_c and c_d) runs the same chain through its whip
+    assert run_case(case.replace(c_c=0.789e-3, c_d=0.79e-4)).status == "ok"
+
+
 def test_velocities_get_their_own_absolute_tolerance():
     """atol on the positions, max(atol, 1e-8 m/s) on the velocities unless atol_velocity says
     otherwise; -ts_atol sets the positions' atol. At the defaults the atol is one number."""
