@@ -89,17 +89,17 @@ BOX: dict[str, Bound] = {
         3e-4,
         0.1,
         "N m/rad",
-        "below, with a weak c_d, the lock 2 c_c tan(theta/2) cannot stop a whipping tip "
-        "element within double precision: the bend reaches pi and the TS gets NaN "
-        "(7 of 128 sampled cases, c_c 1.4e-5 to 5.3e-4 with c_d below 5e-5)",
+        "below, the lock 2 c_c tan(theta/2) may not stop a whipping end element within "
+        "double precision: the bend passes through pi and the run fails, saying so "
+        "(7 of 24 sampled cases with c_c 1.5e-5 to 1.7e-4 failed)",
         "run (a stiff rod, fall_ratio 0.84)",
     ),
     "c_d": Bound(
         1e-5,
         1e-2,
         "N m",
-        "as c_c: the bending dashpot takes the whip's energy off the lock "
-        "(c_d 0 runs at the paper's c_c)",
+        "as c_c: the bending dashpot takes the whip's energy off the lock (NE 33, c_c "
+        "4.0e-4, c_d 1.1e-6: the bend passed through pi; c_d 0 runs at the paper's c_c)",
         "run (no fall before 0.6 s)",
     ),
     "n": Bound(0.0, 1.0, "", "Coulomb-like stick-slip, the slowest law", "viscous"),
