@@ -25,8 +25,8 @@ def box_range(key: str, **limits: float) -> dict:
     lo, hi = limits.get("low", b.low), limits.get("high", b.high)
     if key == "opening":
         lo, hi = lo * 1.512, hi * 1.512
-    if key == "gap":
-        lo = 1e-5  # a log range: the smallest play sampled (0 is in the box too)
+    if key == "gap":  # the box is in l0: up to its high end at the sample's finest NE, 40
+        lo, hi = 1e-5, hi * 1.512 / 40  # log: the smallest play sampled (0 is in the box too)
     return {"min": lo, "max": hi, "log": key in LOG}
 
 
@@ -38,7 +38,8 @@ def ranges(rescaled: bool) -> dict:
         s_lo, s_hi = 6 / 100, 40 / 100
         out["k_c"] = {"min": BOX["k_c"].low / s_lo, "max": BOX["k_c"].high / s_hi, "log": True}
         out["c_c"] = {"min": BOX["c_c"].low / s_lo, "max": BOX["c_c"].high / s_hi, "log": True}
-        out["gap"] = {"min": 1e-6, "max": BOX["gap"].high * s_lo, "log": True}
+        # play per l0 does not change with the rescaling: l0 of the reference chain
+        out["gap"] = {"min": 1e-6, "max": BOX["gap"].high * 1.512 / 100, "log": True}
     return out
 
 
