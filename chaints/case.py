@@ -38,10 +38,9 @@ class Case(BaseModel):
 
     Solver defaults were chosen by measurement on T2 (benchmarks/README.md):
     BDF of order 5 (PETSc's default is 2) with step-controller safety 0.3, a
-    1 us first step after events, a direct LU in natural ordering, a step
-    floor of 1e-12 s and, for n < 0.1, a line search in Newton
-    (``chaints.problem.SOLVER_DEFAULTS``, ``BDF_DEFAULTS``,
-    ``COULOMB_LIKE_DEFAULTS``). ``atol`` is the positions' (m); the
+    1 us first step after events, a direct LU in natural ordering and a step
+    floor of 1e-12 s (``chaints.problem.SOLVER_DEFAULTS``, ``BDF_DEFAULTS``).
+    ``atol`` is the positions' (m); the
     velocities' is :meth:`velocity_atol` (m/s). At rtol 1e-6,
     atol 1e-8 the frames of T2, T4 and T5 match a tight run (rtol 1e-10) to
     2e-8 m in tip position and 1e-9 s in t_fall (the limit is 0.1 %), better

@@ -169,16 +169,6 @@ BDF_DEFAULTS = {
     # A 1 us first step after an event keeps BDF5's history consistent there.
     "ts_event_post_event_step": 1e-6,
 }
-#: below this n, BDF's Newton steps go through the critical-point line search
-COULOMB_LIKE_N = 0.1
-COULOMB_LIKE_DEFAULTS = {
-    # Full Newton steps overshoot the stick-slip corner of S_n, whose slope there is
-    # eps^(n-1): at n = 0 the line search cuts the SNES failures from ~620 to ~80 and
-    # the Newton iterations by 28-32 % (T2, T4, T5). It buys nothing from n = 0.1 up
-    # and costs 10 % at n = 0.5 and 1. Backtracking (bt) gains as much on T2 but made
-    # a stiffer Coulomb-like case (NE 207, eps 3.3e-4, k_d 6.9e7) 7x slower.
-    "snes_linesearch_type": "cp",
-}
 
 
 def push_options(case: Case) -> dict[str, str]:
@@ -194,8 +184,6 @@ def push_options(case: Case) -> dict[str, str]:
     defaults = dict(SOLVER_DEFAULTS)
     if ts_type == "bdf":
         defaults.update(BDF_DEFAULTS)
-        if case.n < COULOMB_LIKE_N:
-            defaults.update(COULOMB_LIKE_DEFAULTS)
     for key, value in {**defaults, **case.petsc}.items():
         name = key.lstrip("-")
         if not opts.hasName(name):
@@ -227,9 +215,10 @@ def create_ts(case: Case, prob: ChainProblem) -> PETSc.TS:
     ts.setMaxSNESFailures(-1)
     ts.setErrorIfStepFails(False)
     ts.setType(case.ts_type)
-    # Full Newton steps ("none", formerly "basic") unless the options say otherwise
-    # (COULOMB_LIKE_DEFAULTS do): backtracking made ARKIMEX on T2 take 3257 rejections and 43 s
-    # instead of 169 and 4.6 s.
+    # Full Newton steps ("none", formerly "basic"): backtracking made ARKIMEX on T2 take
+    # 3257 rejections and 43 s instead of 169 and 4.6 s. For BDF at n = 0 a line search
+    # (cp, l2, bt) saves 30 % of the Newton iterations on T2, T4, T5, but each made some
+    # Coulomb-like case of the box 5-77x slower (benchmarks/README.md, issue 13).
     ts.getSNES().getLineSearch().setType(PETSc.SNESLineSearch.Type.NONE)
     _set_tolerances(ts, case, prob.size)
     ts.setMaxSteps(case.max_steps)

@@ -3,7 +3,7 @@
 # the opening, the dissipation law (n, eps), the play, bending and the axial
 # stiffness and dashpot over their decades, per element (the box checks the
 # rescaled keys per element, so reference_elements maps onto the same box).
-# Each run stops 20 ms after the fall, at 500 fps: about a minute on 2 ranks (38 s here).
+# Each run stops 20 ms after the fall, at 500 fps: about a minute on 2 ranks (34 s here).
 #   mpiexec -n 2 chaints sweep studies/robustness.yaml  ->  studies/robustness/robustness.nc
 title: robustness over the parameter box (64 cases)
 base:
