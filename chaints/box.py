@@ -17,7 +17,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from .case import Case
+from .case import SCALED_BY_INVERSE_S, SCALED_BY_S, Case
 
 if TYPE_CHECKING:
     from .study import StudyCase
@@ -144,21 +144,16 @@ BOX: dict[str, Bound] = {
 #: numeric keys that control the run, not its result: any value the schema takes
 RUN_CONTROL = ("t_end", "stop_after_fall", "fps", "max_steps", "max_wall")
 #: keys checked at their per-element value (Case.model_params) when reference_elements is set
-PER_ELEMENT = ("k_c", "k_contact", "gap", "v_ref", "c_c", "c_air")
+PER_ELEMENT = tuple(k for k in SCALED_BY_S + SCALED_BY_INVERSE_S if k in Case.model_fields)
 NOT_PROMISED = 'results there are not promised (docs/model.md, "Parameter box")'
-
-
-#: how the kernels rescale a key with s = n_elements / reference_elements (Case.model_params)
-_TIMES_S = ("k_c", "k_contact", "c_c")
 
 
 def value(case: Case, key: str) -> Any:
     """The value the box checks: as given (``k_contact`` unset: ``k_c``), per element where
-    ``reference_elements`` rescales it (the kernels' value, as in ``Case.model_params``)."""
+    ``reference_elements`` rescales it (the kernels' value, ``Case.model_params``)."""
     v = getattr(case, key)  # None: k_contact (it is k_c, checked as k_c) or reference_elements
     if v is not None and case.reference_elements is not None and key in PER_ELEMENT:
-        s = case.n_elements / case.reference_elements
-        v = v * s if key in _TIMES_S else v / s
+        v = case.model_params()[key]
     return v
 
 

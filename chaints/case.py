@@ -29,6 +29,10 @@ MAX_FRAMES = 10**6
 #: fix the velocities only to about 1e-8 m/s in double precision; tighter, the error
 #: estimate sees rounding and the steps shrink without end (benchmarks/README.md, issue 13)
 VELOCITY_ATOL_FLOOR = 1e-8
+#: per-element keys that reference_elements scales by s = NE / N_ref (Case.model_params) ...
+SCALED_BY_S = ("k_c", "k_contact", "c_c")
+#: ... and by 1 / s
+SCALED_BY_INVERSE_S = ("gap", "v_ref", "omega_ref", "c_air")
 #: what an empty case file is told
 EMPTY_CASE = "empty case file: give at least one key, e.g. opening: 0.045"
 
@@ -126,9 +130,9 @@ class Case(BaseModel):
         out["omega_ref"] = 1.0
         if self.reference_elements is not None:
             s = self.n_elements / self.reference_elements
-            for key in ("k_c", "k_contact", "c_c"):
+            for key in SCALED_BY_S:
                 out[key] *= s
-            for key in ("gap", "v_ref", "omega_ref", "c_air"):
+            for key in SCALED_BY_INVERSE_S:
                 out[key] /= s
         return out
 
