@@ -8,8 +8,8 @@
 
 Everything is timed in this one process and shown as ratios to a run of the
 same process (the machine is shared and noisy: walls of different runs of the
-script do not compare). Walls are ``chaints.problem.integrate`` only (the rest
-shape, ``chaints.equilibrium.solve_equilibrium``, is computed once per case and
+script do not compare). Walls are ``chaints.solver.problem.integrate`` only (the rest
+shape, ``chaints.solver.equilibrium.solve_equilibrium``, is computed once per case and
 shared), after one warm-up run that pays the imports and the numba cache.
 
 The *tight run* of a case is the same case with rtol 1e-10 and atol 1e-12
@@ -29,7 +29,7 @@ cases, so that a burst of load hits all alike):
    <= 1e-7 m), dt_fall rel (target <= 1e-6), the tight run's steps and wall;
    then the worst of each column against its target. ``--cases`` and ``--ns``
    restrict it (n = 1 always runs: it is the ratio's base);
-2. the peer (``--skip-peer``): ``benchmarks.peers.run_odeint`` (scipy LSODA)
+2. the peer (``--skip-peer``): ``tests/reference/peers.py``'s ``run_odeint`` (scipy LSODA)
    on T2 at n = 0.5, its wall over chaints' on the same case, and chaints'
    wall at n = 0.5 over n = 1. Its first step h0 = 1e-6 fails at t = 0 for
    n < 1; the script says so and reruns it with LSODA's own first step;
@@ -45,7 +45,7 @@ options on top of the shipped ones, or case changes) against the shipped
 defaults of the same case (always run: the ratios' base): steps, rejections,
 SNES failures, Newton iterations, wall, wall / wall(shipped), tip error and
 dt_fall rel against the case's tight run (one per case, shared by its levers),
-and the largest relative deviation of the phase metrics (``chaints.metrics``)
+and the largest relative deviation of the phase metrics (``chaints.model.metrics``)
 from the tight run's, with the metric's name: for the model-changing lever
 (eps 1e-2) that is the size of the change; ``energy_error`` is left out, a
 solver residual near zero in the tight run. The shipped row is the floor of
@@ -85,19 +85,21 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the independent peer: tests/reference/peers.py
 
-from chaints.options import init  # noqa: E402
+from chaints.solver.options import init  # noqa: E402
 
 init([])
 
-from benchmarks import peers  # noqa: E402
 from benchmarks.run import _ROW, accuracy, petsc_options  # noqa: E402
 from benchmarks.step_diagnosis import OPENINGS  # noqa: E402
-from chaints import metrics  # noqa: E402
-from chaints.case import Case, load_case  # noqa: E402
-from chaints.equilibrium import solve_equilibrium  # noqa: E402
-from chaints.problem import integrate  # noqa: E402
-from chaints.study import load_study  # noqa: E402
+from chaints.model import metrics  # noqa: E402
+from chaints.schema.case import Case, load_case  # noqa: E402
+from chaints.schema.study import load_study  # noqa: E402
+from chaints.solver.equilibrium import solve_equilibrium  # noqa: E402
+from chaints.solver.problem import integrate  # noqa: E402
+
+from reference import peers  # noqa: E402
 
 STUDY = ROOT / "studies" / "n_sweep.yaml"
 BASE_CASE = ROOT / "studies" / "paper_T2.yaml"  # the levers' cases: this with the opening
@@ -203,7 +205,7 @@ def errors(r: Run, ref: Run | None) -> tuple[float, float]:
 
 
 def case_metrics(r: Run) -> dict[str, float]:
-    """The phase metrics as ``chaints.run.run_case`` computes them."""
+    """The phase metrics as ``chaints.solver.run.run_case`` computes them."""
     tr = r.traj
     return metrics.compute(r.case, tr, metrics.frame_energies(r.case, tr), metrics.wave_front(tr))
 

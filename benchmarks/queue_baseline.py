@@ -1,4 +1,4 @@
-"""The task queue as it was before issue 8 (chaints/queue.py at 90ff42c), kept unchanged.
+"""The task queue as it was before issue 8 (chaints/parallel/queue.py at 90ff42c), kept unchanged.
 
 benchmarks/queue_scale.py measures it as the "before" of the change.
 
@@ -14,7 +14,7 @@ request carries its previous result, so results reach rank 0 without extra
 messages. An exception on any rank ends every rank (``MPI_Abort``): no rank
 is ever left waiting.
 
-Nothing here knows what a task is: :mod:`chaints.sweep` passes case indices.
+Nothing here knows what a task is: :mod:`chaints.parallel.sweep` passes case indices.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@
 ``kind`` "dispatch": trivially cheap tasks on the workers, so that the
 coordinator's costs show. ``kind`` "replay": tasks that sleep for given
 costs (time.sleep takes no core, so 8 ranks on 2 cores behave like 8
-cores). ``impl`` is "new" (chaints.queue) or "baseline"
+cores). ``impl`` is "new" (chaints.parallel.queue) or "baseline"
 (benchmarks/queue_baseline.py). ``root`` says what rank 0's own tasks do:
 "coord" (rank 0 only coordinates), "sleep", "python" (a pure-Python loop
 that holds the GIL) or "numba" (numba kernels of about 0.1 ms, which hold
@@ -136,13 +136,13 @@ def hold_gil_numba() -> Callable[[float], None]:
 
 def sweep() -> int:
     """``chaints sweep`` with this run's queue."""
-    import chaints.sweep
+    import chaints.parallel.sweep
     from chaints.cli import main as cli
 
     if CFG["impl"] == "baseline":
         from benchmarks.queue_baseline import run_queue
 
-        chaints.sweep.run_queue = run_queue
+        chaints.parallel.sweep.run_queue = run_queue
     return cli(["sweep", *CFG["argv"]])
 
 
@@ -150,7 +150,7 @@ def main() -> None:
     world = MPI.COMM_WORLD
     rank, size = world.Get_rank(), world.Get_size()
     if CFG["impl"] == "new":
-        from chaints import queue
+        from chaints.parallel import queue
 
         run_queue = queue.run_queue
         kw = {"root_computes": CFG["root"] != "coord"}

@@ -10,7 +10,7 @@
    oversubscribed above 2): trivially cheap tasks, records of ~100 B and
    ~25 KB, rank 0 only coordinating or also computing in a thread that
    holds the GIL; the queue before issue 8 (benchmarks/queue_baseline.py)
-   and now (chaints/queue.py). Also, in this process: time.sleep as slept,
+   and now (chaints/parallel/queue.py). Also, in this process: time.sleep as slept,
    how long a thread waits for the GIL after a sleep while another
    computes, and how much an idle polling thread slows the computing one.
 3. Check of the simulation (benchmarks/queue_sim.py) against runs on 1, 2, 4
@@ -45,10 +45,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-mpi4py.rc.initialize = False  # chaints.queue's batch rule only: this process starts no MPI
+mpi4py.rc.initialize = False  # chaints.parallel.queue's batch rule only: this process starts no MPI
 
 from benchmarks import queue_sim as sim  # noqa: E402
-from chaints import queue  # noqa: E402
+from chaints.parallel import queue  # noqa: E402
 
 BIN = ROOT / ".venv" / "bin"
 STUDIES = ("n_sweep", "opening_sweep", "beadcount_sweep")
@@ -80,7 +80,7 @@ def measured_costs(folder: Path, reuse: bool) -> np.ndarray:
     """Rows (wall s, estimated cost) of every case of the three studies, run on 2 ranks."""
     import xarray as xr
 
-    from chaints.study import load_study
+    from chaints.schema.study import load_study
 
     rows = []
     for name in STUDIES:

@@ -1,8 +1,8 @@
-"""A discrete-event simulation of chaints' task queue (chaints/queue.py) for queue_scale.py.
+"""A discrete-event simulation of the task queue (chaints/parallel/queue.py), for queue_scale.py.
 
 It replays what the queue does: tasks handed out in the given order (most
 expensive first by *estimated* cost), ``k`` per request as
-:class:`chaints.queue.Batcher` decides on simulated time (1 for the
+:class:`chaints.parallel.queue.Batcher` decides on simulated time (1 for the
 baseline), rank 0 computing tasks itself (one at a time, no messages) or
 not, and one coordinator serving requests one at a time in arrival order.
 The coordinator is a single server with a service time per request (a
@@ -31,7 +31,7 @@ from collections import deque
 
 import numpy as np
 
-from chaints.queue import Batcher
+from chaints.parallel.queue import Batcher
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +55,7 @@ class Coordinator:
 class Policy:
     """What the queue does: rank 0 computing or not, at most ``max_batch`` tasks per request.
 
-    Batch sizes follow :class:`chaints.queue.Batcher` (``max_batch = 1``: the
+    Batch sizes follow :class:`chaints.parallel.queue.Batcher` (``max_batch = 1``: the
     baseline's one task per request).
     """
 
@@ -169,5 +169,5 @@ def case_costs(
 
 
 def queue_order(estimate: np.ndarray) -> np.ndarray:
-    """Task indices most expensive first by the estimate (chaints.study.by_cost)."""
+    """Task indices most expensive first by the estimate (chaints.schema.study.by_cost)."""
     return np.argsort(-estimate, kind="stable")

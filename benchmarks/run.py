@@ -7,15 +7,15 @@
 Everything is timed in this one process, so the ratios are comparable on a
 noisy machine; chaints walls are the minimum over ``--repeats`` runs after a
 warm-up (numba kernels are cached, the first run still pays the imports).
-Times are the integration only (``chaints.problem.integrate`` for chaints,
+Times are the integration only (``chaints.solver.problem.integrate`` for chaints,
 the ``solve_ivp``/``odeint`` call for the peers); the rest shape is computed
-once by ``chaints.equilibrium.solve_equilibrium`` and shared by all.
+once by ``chaints.solver.equilibrium.solve_equilibrium`` and shared by all.
 
 Accuracy is against a tight chaints run (BDF order 4, rtol 1e-10, atol
 1e-12): the largest tip-position distance over the 2000 fps frames up to
 t_fall, and |t_fall - t_fall,ref|.
 
-chaints rows: the shipped defaults (``chaints.problem.SOLVER_DEFAULTS`` and
+chaints rows: the shipped defaults (``chaints.solver.problem.SOLVER_DEFAULTS`` and
 ``BDF_DEFAULTS``), and the same code with PETSc's stock BDF settings put
 back on the options database (``STOCK``), which shows what the defaults buy.
 """
@@ -38,20 +38,22 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the independent peer: tests/reference/peers.py
 
-from chaints.options import init  # noqa: E402
+from chaints.solver.options import init  # noqa: E402
 
 init([])
 from petsc4py import PETSc  # noqa: E402
 
-from benchmarks import peers  # noqa: E402
-from chaints.case import load_case  # noqa: E402
-from chaints.equilibrium import solve_equilibrium  # noqa: E402
-from chaints.problem import integrate  # noqa: E402
+from chaints.schema.case import load_case  # noqa: E402
+from chaints.solver.equilibrium import solve_equilibrium  # noqa: E402
+from chaints.solver.problem import integrate  # noqa: E402
+
+from reference import peers  # noqa: E402
 
 T2 = ROOT / "studies" / "paper_T2.yaml"
 
-# PETSc's own values for what chaints.problem's SOLVER_DEFAULTS / BDF_DEFAULTS set:
+# PETSc's own values for what chaints.solver.problem's SOLVER_DEFAULTS / BDF_DEFAULTS set:
 # TSBDF order 2, TSAdapt basic safety 0.9, KSP GMRES, PC ILU(0) (the default PC of a
 # sequential AIJ matrix), whose default ordering is natural. The event options
 # (-ts_event_post_event_step, -ts_event_dt_min) are left at chaints' values.
@@ -451,7 +453,7 @@ def sweep_scaling(
 ):
     """Sweep on 1 and 2 MPI ranks: wall times, parallel efficiency, per-rank busy time.
 
-    Needs ``chaints sweep`` (chaints/sweep.py) and the study file; when either
+    Needs ``chaints sweep`` (chaints/parallel/sweep.py) and the study file; when either
     is missing it says so and measures nothing. Busy time of a rank = sum of
     the walls of the cases it ran, read from the sweep's end-of-run table.
     """

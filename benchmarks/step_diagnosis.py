@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/step_diagnosis.py --ne 50 --t-end 0.7
 
 Each case (studies/paper_<name>.yaml, ``t_end`` 0.7 s by default) runs through
-``chaints.problem.integrate`` as shipped (BDF5, safety 0.3, rtol 1e-6, atol
+``chaints.solver.problem.integrate`` as shipped (BDF5, safety 0.3, rtol 1e-6, atol
 1e-8, LU, events). The script wraps ``problem.create_ts`` to attach its own
 TS monitor to the TS integrate builds (PETSc calls it before chaints'
 Recorder), and turns on ``-ts_adapt_monitor``, whose lines (C stdout,
@@ -53,14 +53,15 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from chaints.options import init  # noqa: E402
+from chaints.solver.options import init  # noqa: E402
 
 init([])
 from petsc4py import PETSc  # noqa: E402
 
-from chaints import model, problem  # noqa: E402
-from chaints.case import load_case  # noqa: E402
-from chaints.equilibrium import solve_equilibrium  # noqa: E402
+from chaints.model import kernels  # noqa: E402
+from chaints.schema.case import load_case  # noqa: E402
+from chaints.solver import problem  # noqa: E402
+from chaints.solver.equilibrium import solve_equilibrium  # noqa: E402
 
 OPENINGS = {"T2": 0.045, "T4": 0.087, "T5": 0.128}
 COMPONENTS = ("x", "y", "vx", "vy")
@@ -76,7 +77,7 @@ ADAPT_LINE = re.compile(
 
 
 # --------------------------------------------------------------------------
-# Kinematics of the corner (numpy twins of model._element / model._bend)
+# Kinematics of the corner (numpy twins of kernels._element / kernels._bend)
 
 
 def rates(u: np.ndarray, ne: int) -> tuple[np.ndarray, np.ndarray]:
@@ -143,9 +144,9 @@ class StepMonitor:
         self.prob = prob
         self.ne = case.n_elements
         p = prob.chain.p
-        self.eps = p[model.P_EPS]
-        self.omref = p[model.P_OMREF]
-        self.vref = p[model.P_VREF]
+        self.eps = p[kernels.P_EPS]
+        self.omref = p[kernels.P_OMREF]
+        self.vref = p[kernels.P_VREF]
         self.rtol, self.atol = case.rtol, case.atol
         self.rows: list[tuple] = []
         self.hist_t: list[float] = []

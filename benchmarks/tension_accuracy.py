@@ -36,12 +36,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from chaints import options  # noqa: E402
+from chaints.solver import options  # noqa: E402
 
 options.init([])
-from chaints import casefile  # noqa: E402
-from chaints.case import load_case  # noqa: E402
-from chaints.run import run_case  # noqa: E402
+from chaints.schema.case import load_case  # noqa: E402
+from chaints.solver.run import run_case  # noqa: E402
+from chaints.store import casefile  # noqa: E402
 
 QUANTITIES = ("tension_max", "global", "frame max", "peak")
 GOOD = 0.01

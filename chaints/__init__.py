@@ -14,7 +14,7 @@ The public API, for scripts and notebooks (the model: docs/model.md)::
 
 ``Case``, ``load_case`` and ``load_study`` need no PETSc; ``run_case`` and
 ``run_study`` import the PETSc layer on first use (start PETSc with options
-first with :func:`chaints.options.init` if you need start-up options), and
+first with :func:`chaints.solver.options.init` if you need start-up options), and
 ``open_study``, ``open_case`` import xarray on first use; ``load_fit`` needs no
 PETSc, ``run_fit`` imports it like ``run_study``.
 """
@@ -24,23 +24,22 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-__version__ = "0.1.0"
-
-from .case import Case, load_case  # noqa: E402
-from .errors import InputError  # noqa: E402
-from .study import load_study  # noqa: E402
+from ._version import __version__
+from .errors import InputError
+from .schema.case import Case, load_case
+from .schema.study import load_study
 
 #: names served from the PETSc layer and xarray's readers, imported when first used
 _LAZY = {
-    "run_case": ".run",
-    "CaseResult": ".run",
-    "run_study": ".sweep",
-    "SweepResult": ".sweep",
-    "open_study": ".readers",
-    "open_case": ".readers",
-    "load_fit": ".fitspec",
-    "run_fit": ".fit",
-    "FitResult": ".fit",
+    "run_case": ".solver.run",
+    "CaseResult": ".solver.run",
+    "run_study": ".parallel.sweep",
+    "SweepResult": ".parallel.sweep",
+    "open_study": ".store.readers",
+    "open_case": ".store.readers",
+    "load_fit": ".calibration.spec",
+    "run_fit": ".calibration.fit",
+    "FitResult": ".calibration.fit",
 }
 
 __all__ = [

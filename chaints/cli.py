@@ -2,10 +2,10 @@
 
 Exit status (:mod:`chaints.errors`): 0 success, 1 a simulation failed (reason
 printed), 2 bad input; stopped by SIGINT, SIGTERM or SIGUSR1
-(:mod:`chaints.interrupt`): 128 + the signal (130, 143, 138), one line on
+(:mod:`chaints._util.interrupt`): 128 + the signal (130, 143, 138), one line on
 stderr saying what was kept. Single-dash options (``-ts_type arkimex``) go to
 PETSc's options database. Each command imports the layer it drives when it
-runs: the PETSc layer must be imported after :func:`chaints.options.init`
+runs: the PETSc layer must be imported after :func:`chaints.solver.options.init`
 has put the options in place, and ``--help`` stays fast.
 """
 
@@ -19,8 +19,9 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from . import interrupt
-from .atomicfile import WriteError
+from ._util import interrupt
+from ._util.atomicfile import WriteError
+from ._util.provenance import history_line
 from .errors import (
     EXIT_FAILED,
     EXIT_INCOMPLETE,
@@ -30,8 +31,7 @@ from .errors import (
     Interrupted,
     OutputError,
 )
-from .options import init, split_petsc_args
-from .provenance import history_line
+from .solver.options import init, split_petsc_args
 
 
 class _Parser(argparse.ArgumentParser):
@@ -52,17 +52,17 @@ def _add_run(sub) -> None:
 
 
 def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    from .box import outside_box
-    from .case import load_case
-    from .paths import check_output_path
+    from ._util.paths import check_output_path
+    from .schema.box import outside_box
+    from .schema.case import load_case
 
     case = load_case(args.case)
     out = check_output_path(args.output or args.case.with_suffix(".h5"))
     for line in outside_box(case):  # still run: the schema's hard limits are what refuses
         print(f"chaints: warning: {args.case}: {line}", file=sys.stderr)
     init(petsc_args)
-    from .run import run_case
-    from .solvercheck import check_solver_options
+    from .solver.check import check_solver_options
+    from .solver.run import run_case
 
     check_solver_options(case, petsc_args)
     with interrupt.handling():
@@ -99,7 +99,7 @@ def _json_default(value):
 
 
 def _print_summary(case_path: Path, res) -> None:
-    from .quantities import METRICS
+    from .schema.quantities import METRICS
 
     print(f"{case_path}: {res.status}" + (f" ({res.reason})" if res.reason else ""))
     for name, value in res.metrics.items():
@@ -216,7 +216,7 @@ def _no_solver_options(command: str, petsc_args: list[str]) -> None:
 
 def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
     _no_solver_options("plot", petsc_args)
-    from postprocess import make
+    from .plot import make
 
     options = {
         k: getattr(args, k)
@@ -289,7 +289,7 @@ def _add_sweep(sub) -> None:
 
 def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
     init(petsc_args)
-    from .sweep import run_study
+    from .parallel.sweep import run_study
 
     res = run_study(
         args.study,
@@ -317,7 +317,7 @@ def _add_merge(sub) -> None:
 
 def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
     _no_solver_options("merge", petsc_args)
-    from .dataset import merge
+    from .store.dataset import merge
 
     path, study = merge(args.output_dir, history=history_line(), study_file=args.study)
     print(f"dataset: {path}")
@@ -341,8 +341,8 @@ def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
     _no_solver_options("status", petsc_args)
     from dataclasses import asdict
 
-    from .status import format_status, study_status
-    from .store import read_study
+    from .store.folder import read_study
+    from .store.status import format_status, study_status
 
     st = study_status(read_study(args.output_dir, args.study))
     print(json.dumps(asdict(st)) if args.json else format_status(st))
@@ -369,7 +369,7 @@ def _cmd_fit(args: argparse.Namespace, petsc_args: list[str]) -> int:
     init(petsc_args)
     from mpi4py import MPI
 
-    from .fit import run_fit
+    from .calibration.fit import run_fit
 
     res = run_fit(args.fit, petsc_args=petsc_args, output=args.output, progress=not args.json)
     if MPI.COMM_WORLD.Get_rank() == 0:

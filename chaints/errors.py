@@ -40,7 +40,7 @@ class OutputError(OSError):
 
 
 class Interrupted(KeyboardInterrupt):
-    """A run stopped on a signal (:mod:`chaints.interrupt`); the command exits 128 + ``signum``.
+    """A run stopped on a signal (:mod:`chaints._util.interrupt`); exit status 128 + ``signum``.
 
     ``message`` is the one line the command prints (what was kept), or empty
     when the rank that raises it has nothing to say (ranks other than 0).

@@ -19,7 +19,7 @@ export CHAINTS_ROOT=${CHAINTS_ROOT:-$(dirname "$HERE")}
 export CHAINTS_VENV=${CHAINTS_VENV:-$CHAINTS_ROOT/.venv}
 [ -x "$CHAINTS_VENV/bin/python" ] || { echo "submit_array.sh: no $CHAINTS_VENV/bin/python: set CHAINTS_VENV" >&2; exit 2; }
 OUT=$("$CHAINTS_VENV/bin/python" -c \
-    'import sys; from chaints.study import load_study; print(load_study(sys.argv[1]).output.resolve())' "$STUDY")
+    'import sys; from chaints.schema.study import load_study; print(load_study(sys.argv[1]).output.resolve())' "$STUDY")
 jid=$(sbatch --parsable --array=1-"$M" "$HERE/sweep_array.sbatch" "$STUDY" "$@")
 jid=${jid%%;*}  # "id;cluster" on a multi-cluster site
 mid=$(sbatch --parsable --dependency=afterany:"$jid" "$HERE/merge.sbatch" "$OUT")

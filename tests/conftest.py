@@ -37,7 +37,7 @@ if NO_PETSC:
         "test_refusals.py",
     ]
 else:
-    from chaints.options import init
+    from chaints.solver.options import init
 
     init([])
 

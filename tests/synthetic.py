@@ -1,7 +1,7 @@
 """Synthetic inputs for the figure tests: case files and sweep datasets whose content is a formula.
 
-No PETSc: the files are written with :func:`chaints.casefile.write` (and the
-dataset with :func:`chaints.dataset.build`) from :class:`Motion`, an analytic
+No PETSc: the files are written with :func:`chaints.store.casefile.write` (and the
+dataset with :func:`chaints.store.dataset.build`) from :class:`Motion`, an analytic
 fall whose every plotted value a test can compute exactly:
 
 * the tip P stays at x = d_o and falls as y = -L (3 s^2 - 2 s^3), s = t / T,
@@ -47,12 +47,12 @@ from typing import Any
 
 import numpy as np
 
-from chaints import casefile
-from chaints.case import Case
-from chaints.dataset import build
-from chaints.quantities import METRICS
-from chaints.store import case_attrs, case_path
-from chaints.study import Study, make_study
+from chaints.schema.case import Case
+from chaints.schema.quantities import METRICS
+from chaints.schema.study import Study, make_study
+from chaints.store import casefile
+from chaints.store.dataset import build
+from chaints.store.folder import case_attrs, case_path
 
 #: small, fast cases: 10 elements, 200 frames per second, 0.55 s (T is about 0.5 s)
 BASE = {"n_elements": 10, "fps": 200.0, "t_end": 0.55}
@@ -225,7 +225,7 @@ class Motion:
         ]
 
     def metrics(self) -> dict[str, float]:
-        """Every metric of :data:`chaints.quantities.METRICS`, from the formulas."""
+        """Every metric of :data:`chaints.schema.quantities.METRICS`, from the formulas."""
         T, L, mg = self.T, self.L, self.M * self.g
         t = self.time
         before = t <= T

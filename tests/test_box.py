@@ -1,4 +1,4 @@
-"""The parameter box (chaints.box): inside the schema's limits, one line per key outside it,
+"""The parameter box (chaints.schema.box): inside the schema's limits, one line per key outside it,
 a warning from `chaints run` and one summary line per key from `chaints sweep`."""
 
 from __future__ import annotations
@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from chaints.box import BOX, RUN_CONTROL, box_summary, outside_box
-from chaints.case import Case, make_case
 from chaints.errors import InputError
-from chaints.study import NOT_SWEEPABLE, key_kind, make_study
+from chaints.schema.box import BOX, RUN_CONTROL, box_summary, outside_box
+from chaints.schema.case import Case, make_case
+from chaints.schema.study import NOT_SWEEPABLE, key_kind, make_study
 
 from _sweeputil import chaints, write_study
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from chaints.case import Case
 from chaints.errors import InputError
+from chaints.schema.case import Case
 
 
 def test_replace_validates_and_keeps_the_rest():
@@ -17,7 +17,7 @@ def test_replace_validates_and_keeps_the_rest():
 
 
 def test_velocity_atol_defaults_to_a_floor_and_leaves_the_case_hash_alone():
-    from chaints.study import case_hash
+    from chaints.schema.study import case_hash
 
     assert Case().velocity_atol() == 1e-8  # = atol at the default
     assert Case(atol=1e-12).velocity_atol() == 1e-8  # the floor

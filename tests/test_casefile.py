@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from chaints import casefile
-from chaints.case import Case
-from chaints.quantities import METRICS, PARAMETERS
+from chaints.schema.case import Case
+from chaints.schema.quantities import METRICS, PARAMETERS
+from chaints.store import casefile
 
 NE, FPS, FRAMES = 6, 400.0, 9
 

@@ -1,5 +1,5 @@
 """Outside tools on the outputs: IOOS compliance-checker (CF 1.10) on sweep datasets, xarray's
-combine of two studies, and the readers (:mod:`chaints.readers`). Synthetic files: no PETSc."""
+combine of two studies, and the readers (chaints.store.readers). Synthetic files: no PETSc."""
 
 from __future__ import annotations
 

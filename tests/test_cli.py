@@ -59,7 +59,7 @@ def test_missing_file(tmp_path, chaints_exe):
 
 
 def test_floats_without_a_dot_are_floats(tmp_path):
-    from chaints.case import load_case
+    from chaints.schema.case import load_case
 
     case = tmp_path / "c.yaml"
     case.write_text("eps: 1e-3\nk_c: 5e5\n")

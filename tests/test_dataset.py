@@ -9,9 +9,13 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from chaints import casefile
-from chaints.case import Case
-from chaints.dataset import (
+from chaints.errors import InputError
+from chaints.schema.case import Case
+from chaints.schema.quantities import METRICS, PARAMETERS, SOLVER_STATS
+from chaints.schema.study import make_study
+from chaints.solver.recorder import Recorder
+from chaints.store import casefile
+from chaints.store.dataset import (
     KEYWORDS,
     PADDING,
     SERIES,
@@ -21,12 +25,8 @@ from chaints.dataset import (
     merge,
     parameter_attrs,
 )
-from chaints.errors import InputError
-from chaints.ledger import LedgerWriter
-from chaints.quantities import METRICS, PARAMETERS, SOLVER_STATS
-from chaints.recorder import Recorder
-from chaints.store import case_attrs, case_path
-from chaints.study import make_study
+from chaints.store.folder import case_attrs, case_path
+from chaints.store.ledger import LedgerWriter
 
 from synthetic import SOLVER
 
@@ -283,7 +283,7 @@ def test_a_replaced_case_file_outvotes_its_ledger_record(product):
 
 
 def test_ledger_flushes_by_count_into_new_files(tmp_path):
-    from chaints import ledger
+    from chaints.store import ledger
 
     f = tmp_path / "case.h5"
     f.write_bytes(b"x")
@@ -307,7 +307,7 @@ def test_ledger_flushes_by_count_into_new_files(tmp_path):
 
 def test_a_ledger_of_0_1_0_has_no_t_reached(product, monkeypatch):
     """Records written before t_reached was a solver statistic: NaN, the rest as recorded."""
-    from chaints import ledger
+    from chaints.store import ledger
 
     s = product
     old = {k: v for k, v in SOLVER_STATS.items() if k != "t_reached"}
@@ -353,7 +353,7 @@ def test_metadata_of_the_study_overrides_the_defaults(tmp_path):
     assert {k: a[k] for k in meta} == meta
     assert a["keywords"] == KEYWORDS and a["summary"].startswith("Phase metrics")
     # merge rebuilds the study from the folder: the metadata come with it
-    from chaints.store import write_study_file
+    from chaints.store.folder import write_study_file
 
     write_study_file(s)
     path, again = merge(s.output, history="merge")

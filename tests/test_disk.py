@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from chaints import casefile
-from chaints.atomicfile import WriteError, atomic_path
-from chaints.case import Case
-from chaints.dataset import build
+from chaints._util.atomicfile import WriteError, atomic_path
 from chaints.errors import InputError
-from chaints.ledger import LedgerWriter
-from chaints.store import Results, case_path, check_output, estimate_bytes
+from chaints.schema.case import Case
+from chaints.store import casefile
+from chaints.store.dataset import build
+from chaints.store.folder import Results, case_path, check_output, estimate_bytes
+from chaints.store.ledger import LedgerWriter
 
 import synthetic
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from chaints import model
-from chaints.case import Case
-from chaints.equilibrium import (
+from chaints.model import kernels
+from chaints.schema.case import Case
+from chaints.solver.equilibrium import (
     MAX_IMBALANCE,
     RESIDUAL_TOL,
     EquilibriumError,
@@ -19,11 +19,11 @@ pytestmark = pytest.mark.petsc
 
 def residual(case, X):
     f = np.zeros_like(X)
-    model.total_forces(
+    kernels.total_forces(
         X,
         np.zeros_like(X),
-        model.pack(case.model_params()),
-        model.lumped_masses(case.mass, case.n_elements),
+        kernels.pack(case.model_params()),
+        kernels.lumped_masses(case.mass, case.n_elements),
         f,
     )
     return np.abs(f[1:-1]).max()
@@ -58,7 +58,7 @@ def test_residual_below_tolerance(kw):
     assert residual(case, X) <= RESIDUAL_TOL
     # statics: the support forces carry the weight
     f = np.zeros_like(X)
-    model.internal_forces(X, np.zeros_like(X), model.pack(case.model_params()), f)
+    kernels.internal_forces(X, np.zeros_like(X), kernels.pack(case.model_params()), f)
     assert -(f[0, 1] + f[-1, 1]) == pytest.approx(
         case.mass * case.g * (1 - 1 / case.n_elements), rel=1e-6
     )

@@ -13,10 +13,10 @@ import xarray as xr
 import yaml
 
 import chaints
-from chaints import casefile
-from chaints.fit import FAILED_MISS, evaluate, run_fit, synthetic_track
-from chaints.fitspec import load_fit, make_fit, read_track
-from chaints.quantities import PARAMETERS
+from chaints.calibration.fit import FAILED_MISS, evaluate, run_fit, synthetic_track
+from chaints.calibration.spec import load_fit, make_fit, read_track
+from chaints.schema.quantities import PARAMETERS
+from chaints.store import casefile
 
 from _sweeputil import assert_cf_clean
 from _sweeputil import chaints as cli
@@ -142,7 +142,7 @@ def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
     reason in the report, and the fit still ends at a valid optimum."""
     t = np.arange(101) / 2000.0
     film = synthetic_track(chaints.Case(n_elements=30, gap=2e-3, t_end=0.06), t, sigma=1e-3)
-    chaints.fitspec.write_track(tmp_path / "track.csv", film)
+    chaints.calibration.spec.write_track(tmp_path / "track.csv", film)
     spec = make_fit(
         {
             "base": {"n_elements": 30},

@@ -1,5 +1,5 @@
-"""Fit files and tracks (chaints.fitspec), the model at the film's times (chaints.track) and
-the uncertainties (chaints.uncertainty): no PETSc."""
+"""Fit files and tracks (calibration.spec), the model at the film's times (calibration.track) and
+the uncertainties (chaints.calibration.uncertainty): no PETSc."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import pytest
 import yaml
 from scipy.optimize import curve_fit
 
+from chaints.calibration.spec import Parameter, load_fit, make_fit, read_track, write_track
+from chaints.calibration.track import Track, residuals, tip_at
+from chaints.calibration.uncertainty import correlation, covariance, reduced_chi2
 from chaints.errors import InputError
-from chaints.fitspec import Parameter, load_fit, make_fit, read_track, write_track
-from chaints.track import Track, residuals, tip_at
-from chaints.uncertainty import correlation, covariance, reduced_chi2
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = {

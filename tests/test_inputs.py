@@ -13,11 +13,11 @@ import time
 import pytest
 import yaml
 
-from chaints.case import MAX_FRAMES, Case, load_case, make_case
+from chaints._util.paths import check_output_path
+from chaints._util.yamlfile import MAX_DEPTH, read_yaml
 from chaints.errors import InputError
-from chaints.paths import check_output_path
-from chaints.study import MAX_CASES, key_kind, load_study, make_study
-from chaints.yamlfile import MAX_DEPTH, read_yaml
+from chaints.schema.case import MAX_FRAMES, Case, load_case, make_case
+from chaints.schema.study import MAX_CASES, key_kind, load_study, make_study
 
 FLOAT_KEYS = [k for k in Case.model_fields if k != "petsc" and key_kind(k) == "float"]
 
@@ -279,7 +279,7 @@ def command_line():
 
 
 def _check(case_kw: dict, args: list[str] = ()) -> None:
-    from chaints.solvercheck import check_solver_options
+    from chaints.solver.check import check_solver_options
 
     check_solver_options(Case(n_elements=20, **case_kw), list(args))
 

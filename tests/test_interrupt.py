@@ -15,8 +15,8 @@ import time
 import pytest
 import xarray as xr
 
-from chaints import casefile
-from chaints.quantities import METRICS
+from chaints.schema.quantities import METRICS
+from chaints.store import casefile
 
 from _sweeputil import CHAINTS, MPIEXEC, assert_same_metrics, chaints, env, write_study
 

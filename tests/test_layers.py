@@ -1,128 +1,68 @@
-"""The package's layers import downward only, and everything above the model runs without PETSc."""
+"""The package tree is the architecture: layers that import downward, no PETSc below the solver.
+
+The contract itself lives in pyproject.toml (``[tool.importlinter]``) and is
+checked by import-linter, which follows every import, indirect ones and those
+inside functions included. A fresh interpreter then imports every module that
+must work without PETSc and shows that neither petsc4py nor mpi4py was loaded
+(the façade's lazy names are imported by name, which no static check sees).
+"""
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "chaints"
-
-#: each module's layer, from the bottom; a module may import its own layer or lower ones
-LAYERS = {
-    "data": [
-        "errors",
-        "quantities",
-        "atomicfile",
-        "yamlfile",
-        "provenance",
-        "trajectory",
-        "options",
-        "interrupt",
-        "paths",
-    ],
-    "schema": ["case", "box", "study"],
-    "numerics": [
-        "model",
-        "state",
-        "wave",
-        "buckling",
-        "metrics",
-        "recorder",
-        "events",
-        "track",
-        "uncertainty",
-    ],
-    "files": [
-        "casefile",
-        "ledger",
-        "store",
-        "dataset",
-        "readers",
-        "progress",
-        "status",
-        "fitspec",
-        "fitreport",
-    ],
-    "petsc": ["reasons", "equilibrium", "problem", "run", "solvercheck"],
-    "parallel": ["batchjob", "queue", "sweep", "fit"],
-    "command": ["cli"],
-}
-LEVEL = {mod: i for i, mods in enumerate(LAYERS.values()) for mod in mods}
-BELOW_PETSC = [m for m, level in LEVEL.items() if level < LEVEL["reasons"]]
+CONFIG = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+LAYERS = next(c for c in CONFIG["contracts"] if c["type"] == "layers")["layers"]
+PETSC_FREE = next(c for c in CONFIG["contracts"] if c["type"] == "forbidden")["source_modules"]
 
 
-def chaints_imports(module: str) -> set[str]:
-    """The chaints modules ``module`` imports anywhere in its source (functions included)."""
-    tree = ast.parse((PACKAGE / f"{module}.py").read_text())
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
-            if node.module:
-                out.add(node.module.split(".")[0])
-            else:
-                out.update(a.name for a in node.names if a.name in LEVEL)
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("chaints."):
-            out.add(node.module.split(".")[1])
-    return out & set(LEVEL)
+def test_the_import_contract_holds():
+    exe = Path(sys.executable).parent / "lint-imports"
+    r = subprocess.run(
+        [str(exe), "--no-cache"], capture_output=True, text=True, cwd=ROOT, timeout=600
+    )
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2 kept, 0 broken" in r.stdout, r.stdout
 
 
-def test_every_module_has_a_layer():
-    modules = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
-    assert modules == set(LEVEL), "give new modules a layer in LAYERS"
+def test_the_top_level_holds_only_the_facade_the_command_and_the_errors():
+    top = {p.stem for p in PACKAGE.glob("*.py")}
+    assert top == {"__init__", "__main__", "_version", "cli", "errors"}
+    packages = {p.parent.name for p in PACKAGE.glob("*/__init__.py")}
+    assert packages == set(LAYERS) - {"cli", "errors"}
 
 
-@pytest.mark.parametrize("module", sorted(LEVEL))
-def test_imports_go_downward(module):
-    up = {m for m in chaints_imports(module) if LEVEL[m] > LEVEL[module]}
-    assert not up, f"{module} ({LEVEL[module]}) imports higher layers: {up}"
+def petsc_free_modules() -> list[str]:
+    out = ["chaints"]
+    for name in PETSC_FREE:
+        path = ROOT / Path(*name.split("."))
+        if path.is_dir():
+            out += [f"{name}.{p.stem}" if p.stem != "__init__" else name for p in path.glob("*.py")]
+        else:
+            out.append(name)
+    return sorted(out)
 
 
-def test_no_import_cycles():
-    graph = {m: chaints_imports(m) for m in LEVEL}
-    state: dict[str, int] = {}
-
-    def visit(m: str, path: list[str]) -> None:
-        state[m] = 1
-        for n in graph[m]:
-            assert state.get(n) != 1, "import cycle: " + " -> ".join([*path, m, n])
-            if n not in state:
-                visit(n, [*path, m])
-        state[m] = 2
-
-    for m in graph:
-        if m not in state:
-            visit(m, [])
-
-
-def test_files_study_dataset_and_figures_need_no_petsc():
-    """In a fresh interpreter: the layers above the model and postprocess load no petsc4py."""
-    modules = [f"chaints.{m}" for m in BELOW_PETSC] + [
-        "chaints",
-        "postprocess",
-        "postprocess.dispatch",
-        "postprocess.io",
-        "postprocess.kinematics",
-        "postprocess.maps",
-        "postprocess.energy",
-        "postprocess.sequence",
-        "postprocess.support",
-        "postprocess.freefall",
-        "postprocess.animate",
-        "postprocess.phases",
-        "postprocess.wave",
-        "postprocess.fit",
-    ]
+def test_the_layers_without_petsc_load_neither_petsc4py_nor_mpi4py():
+    modules = petsc_free_modules()
+    assert "chaints.plot.maps" in modules and "chaints.store.dataset" in modules
     code = (
         "import importlib, sys\n"
         f"for m in {modules!r}:\n"
         "    importlib.import_module(m)\n"
+        "import chaints\n"
+        "chaints.open_study, chaints.load_fit  # lazy names that need no PETSc\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('petsc4py', 'mpi4py'))\n"
-        "print(len(sys.modules), bad)\n"
+        "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)

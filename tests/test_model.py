@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from chaints import model
-from chaints.case import Case
+from chaints.model import kernels
+from chaints.schema.case import Case
 
 NE = 8
 LAWS = [
@@ -33,11 +33,11 @@ def random_chain(case: Case, seed: int = 0, speed: float = 0.5):
 
 
 def assembled(case: Case, X, V):
-    p = model.pack(case.model_params())
-    nb = model.n_blocks(case.n_elements)
+    p = kernels.pack(case.model_params())
+    nb = kernels.n_blocks(case.n_elements)
     Kx, Kv = np.zeros((nb, 2, 2)), np.zeros((nb, 2, 2))
-    model.force_jacobian(X, V, p, Kx, Kv)
-    r, c = model.block_pattern(case.n_elements)
+    kernels.force_jacobian(X, V, p, Kx, Kv)
+    r, c = kernels.block_pattern(case.n_elements)
     n = 2 * (case.n_elements + 1)
     Jx, Jv = np.zeros((n, n)), np.zeros((n, n))
     for b in range(nb):
@@ -47,10 +47,10 @@ def assembled(case: Case, X, V):
 
 
 def forces(case: Case, X, V):
-    p = model.pack(case.model_params())
-    m = model.lumped_masses(case.mass, case.n_elements)
+    p = kernels.pack(case.model_params())
+    m = kernels.lumped_masses(case.mass, case.n_elements)
     f = np.zeros_like(X)
-    model.total_forces(X, V, p, m, f)
+    kernels.total_forces(X, V, p, m, f)
     return f.ravel()
 
 
@@ -80,7 +80,7 @@ def test_jacobian_matches_finite_differences(law, seed):
 
 
 def test_jacobian_blocks_vanish_outside_the_band():
-    r, c = model.block_pattern(50)
+    r, c = kernels.block_pattern(50)
     assert np.abs(r - c).max() == 2  # bending couples i-1 with i+1
 
 
@@ -91,11 +91,11 @@ def test_conservative_forces_are_minus_gradient_of_potential(law):
     case = Case(n_elements=NE, k_d=0.0, c_d=0.0, **law)
     X, _ = random_chain(case, 3)
     V = np.zeros_like(X)
-    p = model.pack(case.model_params())
-    m = model.lumped_masses(case.mass, NE)
+    p = kernels.pack(case.model_params())
+    m = kernels.lumped_masses(case.mass, NE)
 
     def potential(Z):
-        e = model.energies(Z.reshape(X.shape), V, p, m)
+        e = kernels.energies(Z.reshape(X.shape), V, p, m)
         return e["gravity"] + e["axial"] + e["bending"]
 
     h = 1e-7 * case.length / NE
@@ -112,10 +112,10 @@ def test_conservative_forces_are_minus_gradient_of_potential(law):
 def test_axial_energy_matches_closed_form_far_from_the_gap():
     """Deep in tension the smooth indicator is 1: U = K (S(l) - S(l_mid) H0) + const."""
     case = Case(n_elements=NE, axial_law="linear")
-    p = model.pack(case.model_params())
+    p = kernels.pack(case.model_params())
     l0, gap = case.length / NE, case.gap
     l1, l2 = l0 + 3 * gap, l0 + 4 * gap
-    dU = model.axial_energy(np.array([l2]), p) - model.axial_energy(np.array([l1]), p)
+    dU = kernels.axial_energy(np.array([l2]), p) - kernels.axial_energy(np.array([l1]), p)
     exact = case.k_c * 0.5 * ((l2 - l0) ** 2 - (l1 - l0) ** 2)
     assert dU[0] == pytest.approx(exact, rel=1e-9)
 
@@ -130,20 +130,20 @@ def test_power_law_dashpot_limits():
     ]:
         # regularisation error of S_n: about eps^2 / (2 z^2) = 4e-6 at z = 0.37
         case = Case(n_elements=100, n=n, c_d=0.0)
-        p = model.pack(case.model_params())
+        p = kernels.pack(case.model_params())
         # one element in the middle of its slack range, where N_c is ~1e-6 of k_d
         X = np.array([[0.0, 0.0], [case.length / 100 - 0.5 * case.gap, 0.0]])
         V = np.array([[0.0, 0.0], [rate, 0.0]])
         f = np.zeros_like(X)
-        model.internal_forces(X, V, p, f)
+        kernels.internal_forces(X, V, p, f)
         assert f[0, 0] / case.k_d == pytest.approx(expected, rel=1e-5)
 
 
 def test_dissipation_power_is_positive_and_matches_forces():
     case = Case(n_elements=NE, n=0.5, c_air=0.2)
     X, V = random_chain(case, 5)
-    p = model.pack(case.model_params())
-    P = model.dissipation_power(X, V, p)
+    p = kernels.pack(case.model_params())
+    P = kernels.dissipation_power(X, V, p)
     # dissipative force = total(x, v) - total(x, 0); its power is -f_d . v
     fd = forces(case, X, V) - forces(case, X, np.zeros_like(V))
     assert P > 0

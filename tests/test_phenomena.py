@@ -1,9 +1,9 @@
 """The phenomenon detectors on synthetic fields with known answers (no PETSc).
 
 A sine buckle of set amplitude and wavelength on the falling strand of a
-U-chain (:mod:`chaints.buckling`); a transverse pulse running up a hanging
-chain at a set speed (:mod:`chaints.wave`); the element tension against the
-nodal forces (:func:`chaints.model.element_tension`).
+U-chain (:mod:`chaints.model.buckling`); a transverse pulse running up a hanging
+chain at a set speed (:mod:`chaints.model.wave`); the element tension against the
+nodal forces (:func:`chaints.model.kernels.element_tension`).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from chaints import buckling, model, wave
-from chaints.case import Case
+from chaints.model import buckling, kernels, wave
+from chaints.schema.case import Case
 
 # -- a U-chain whose falling strand carries a sine buckle
 
@@ -123,7 +123,7 @@ def test_element_tension_is_the_axial_force_on_the_nodes():
     """On a straight chain moving along itself there is no bending: node j's force is
     (N_j - N_{j-1}) t, so N_e is the sum of the first e + 1 nodal forces along t."""
     case = Case(n_elements=3, opening=0.5)
-    p = model.pack(case.model_params())
+    p = kernels.pack(case.model_params())
     l0 = case.length / 3
     rng = np.random.default_rng(3)
     t = np.array([0.6, -0.8])
@@ -131,10 +131,10 @@ def test_element_tension_is_the_axial_force_on_the_nodes():
     X = s[:, None] * t
     V = rng.normal(size=4)[:, None] * 1e-3 * t
     f = np.zeros((4, 2))
-    model.internal_forces(X, V, p, f)
+    kernels.internal_forces(X, V, p, f)
     want = np.cumsum(f[:-1] @ t)
-    np.testing.assert_allclose(model.element_tension(X, V, p), want, rtol=1e-9)
-    frames = model.element_tension(np.stack([X, X]), np.stack([V, 0 * V]), p)
+    np.testing.assert_allclose(kernels.element_tension(X, V, p), want, rtol=1e-9)
+    frames = kernels.element_tension(np.stack([X, X]), np.stack([V, 0 * V]), p)
     assert frames.shape == (2, 3)
     np.testing.assert_allclose(frames[0], want, rtol=1e-9)
     assert not np.allclose(frames[1], want)  # the dashpot part depends on the velocities

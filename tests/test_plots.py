@@ -33,11 +33,10 @@ from PIL import Image
 from scipy.integrate import quad
 from scipy.signal import savgol_filter
 
-from chaints import casefile
 from chaints.cli import main
 from chaints.errors import InputError
-from chaints.wave import arc_from_tip, turn_rate
-from postprocess import (
+from chaints.model.wave import arc_from_tip, turn_rate
+from chaints.plot import (
     energy,
     fit,
     freefall,
@@ -50,11 +49,12 @@ from postprocess import (
     support,
     wave,
 )
+from chaints.store import casefile
 
 import synthetic
 
 ROOT = Path(__file__).resolve().parent.parent
-WHIPPING, REBOUNDING = "#bbbbbb", "#e6e6e6"  # phase shades (postprocess.style.PHASE_SHADES)
+WHIPPING, REBOUNDING = "#bbbbbb", "#e6e6e6"  # phase shades (chaints.plot.style.PHASE_SHADES)
 OPENINGS = (0.045, 0.087, 0.128, 0.2)
 LABELS = ["$d_o$ = 0.045 m", "$d_o$ = 0.087 m", "$d_o$ = 0.128 m", "$d_o$ = 0.2 m"]
 
@@ -70,7 +70,7 @@ def _close_figures():
 
 @pytest.fixture
 def saved(monkeypatch):
-    """The figures ``chaints plot`` writes through :func:`postprocess.style.save`, in order."""
+    """The figures ``chaints plot`` writes through :func:`chaints.plot.style.save`, in order."""
     figures = []
     real = style.save
 
@@ -676,7 +676,7 @@ def test_phases_nothing_reached(tmp_path):
 
 
 def rate(m: synthetic.Motion, frames) -> np.ndarray:
-    """|thetadot| of the synthetic nodes at ``frames`` (the helper of chaints.wave)."""
+    """|thetadot| of the synthetic nodes at ``frames`` (the helper of chaints.model.wave)."""
     t = m.time[frames]
     return np.abs(turn_rate(m.nodes(t), m.node_velocities(t)))
 
@@ -960,7 +960,7 @@ def test_animate_frames_and_poster(tmp_path, saved):
 
 def test_savgol_free_fall_exact():
     """y = -g t^2/2 is a polynomial of degree 2 <= order: derivatives exact to round-off."""
-    from postprocess.kinematics import savgol_derivatives
+    from chaints.plot.kinematics import savgol_derivatives
 
     g, fps = 9.81, 500.0
     t = np.arange(0, 0.6 + 1e-12, 1 / fps)
@@ -973,7 +973,7 @@ def test_savgol_free_fall_exact():
 
 
 def test_savgol_cubic_exact_and_smooth_signal_bounded():
-    from postprocess.kinematics import savgol_derivatives
+    from chaints.plot.kinematics import savgol_derivatives
 
     fps = 2000.0
     t = np.arange(0, 0.5 + 1e-12, 1 / fps)
@@ -992,7 +992,7 @@ def test_savgol_cubic_exact_and_smooth_signal_bounded():
 
 @pytest.mark.parametrize("window, order", [(10, 3), (1, 0), (5, 5), (11, 1)])
 def test_savgol_bad_options(window, order):
-    from postprocess.kinematics import savgol_derivatives
+    from chaints.plot.kinematics import savgol_derivatives
 
     t = np.linspace(0, 1, 101)
     with pytest.raises(InputError):
@@ -1000,7 +1000,7 @@ def test_savgol_bad_options(window, order):
 
 
 def test_calkin_march_fall_ratio():
-    from postprocess.freefall import calkin_march
+    from chaints.plot.freefall import calkin_march
 
     tau, y = calkin_march(4000)
     assert y[-1] == pytest.approx(-1.0)
@@ -1008,7 +1008,7 @@ def test_calkin_march_fall_ratio():
 
 
 def test_continuum_marked_only_where_it_applies():
-    from postprocess.maps import continuum_applies
+    from chaints.plot.maps import continuum_applies
 
     ideal = xr.Dataset(coords={"k_d": 0.0, "c_d": 0.0, "gap": 0.0, "c_air": 0.0})
     paper = xr.Dataset(coords={"k_d": 10.5e6, "c_d": 0.79e-4, "gap": 1e-3, "c_air": 0.0})
@@ -1297,12 +1297,13 @@ FIT_RUNS = [
 
 
 def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3):
-    """A fit's output folder with a synthetic report (``chaints.fitreport.write``): a
+    """A fit's output folder with a synthetic report (``chaints.calibration.report.write``): a
     parabolic fall filmed at 21 frames, six runs (one failed), the last one the best."""
     from types import SimpleNamespace
 
-    from chaints import fitreport, fitspec
-    from chaints.track import Track
+    from chaints.calibration import report as fitreport
+    from chaints.calibration import spec as fitspec
+    from chaints.calibration.track import Track
 
     folder.mkdir(parents=True, exist_ok=True)
     t = np.linspace(0.0, 0.1, 21)

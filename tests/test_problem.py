@@ -2,7 +2,7 @@
 
 Reference values are derived independently: the Calkin & March continuum
 solution by quadrature here, the T2 fall time by an independent numpy/scipy
-implementation of the model (``benchmarks/peers.py``, LSODA).
+implementation of the model (``tests/reference/peers.py``, LSODA).
 """
 
 import math
@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from benchmarks import peers
-from chaints import casefile
-from chaints.case import Case
-from chaints.equilibrium import solve_equilibrium
-from chaints.run import run_case
+from chaints.schema.case import Case
+from chaints.solver.equilibrium import solve_equilibrium
+from chaints.solver.run import run_case
+from chaints.store import casefile
+
+from reference import peers
 
 pytestmark = pytest.mark.petsc
 
@@ -180,7 +181,7 @@ def test_diverged_step_reports_petsc_reason():
 @pytest.mark.slow
 def test_t2_fall_time_agrees_with_an_independent_implementation():
     """T2 (NE = 100): BDF and ARKIMEX at rtol 1e-6 locate the fall time of an independent
-    numpy model integrated by LSODA (benchmarks/peers.py; only the rest shape is shared).
+    numpy model integrated by LSODA (tests/reference/peers.py; only the rest shape is shared).
     Measured (chaints 0.1.0, PETSc 3.26.1): BDF 1.3e-7 relative from LSODA, ARKIMEX 1.6e-6."""
     case = Case(opening=0.045, t_end=0.51, stop_after_fall=0.0, rtol=1e-6)
     peer = peers.run_odeint(case, solve_equilibrium(case)[0], case.t_end)
@@ -205,7 +206,7 @@ def _tip_error_to_fall(run, ref) -> float:
 def test_tight_runs_complete_for_every_law(opening):
     """rtol 1e-10 completes at n = 0, 0.5 and 1 through the whip (NE = 30; NE = 100 in
     benchmarks/n_cost.py), and the shipped tolerances' frames agree with it to the fall.
-    Before the floors under the velocities' atol and the step (chaints.problem), T2 at
+    Before the floors under the velocities' atol and the step (chaints.solver.problem), T2 at
     n = 0 ended DIVERGED_STEP_REJECTED (NaN) at t = 0.4888 s, in the whip. Measured at
     NE = 30: shipped vs tight tip 3.3e-7-1.0e-6 m (n = 0), 8.5e-8-1.1e-7 m (n = 0.5),
     4.0e-8-4.6e-8 m (n = 1); t_fall equal to 1e-7."""
@@ -266,7 +267,7 @@ def test_velocities_get_their_own_absolute_tolerance():
     otherwise; -ts_atol sets the positions' atol. At the defaults the atol is one number."""
     from petsc4py import PETSc
 
-    from chaints import problem
+    from chaints.solver import problem
 
     def tolerances(case):
         before = problem.push_options(case)
@@ -355,7 +356,7 @@ def test_max_wall_keeps_its_reason_and_the_frames(tmp_path):
 
 class EllipticTip:
     """A 'chain' whose tip runs the ellipse x = a cos(w t), y = -b sin(w t), as the
-    :class:`~chaints.events.PhaseEvents` see it: u = (x, y, vx, vy), a = -w^2 x."""
+    :class:`~chaints.solver.events.PhaseEvents` see it: u = (x, y, vx, vy), a = -w^2 x."""
 
     a, b, w = 0.5, 0.3, 2 * math.pi
 
@@ -373,8 +374,8 @@ def test_phase_events_under_a_real_ts_on_an_elliptic_tip_track():
     -b/a after it, apex at 3 pi/2 with a rise of 2 b: all located to 1e-7 s."""
     from petsc4py import PETSc
 
-    from chaints.events import PhaseEvents
-    from chaints.recorder import Recorder
+    from chaints.solver.events import PhaseEvents
+    from chaints.solver.recorder import Recorder
 
     tip = EllipticTip()
     w = tip.w

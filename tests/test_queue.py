@@ -1,8 +1,11 @@
-"""The task queue (chaints.queue): every task once, results to rank 0, order, batches, abort.
+"""The task queue (parallel.queue): every task once, results to rank 0, order, batches, abort.
 
 The MPI tests run a small script under ``mpiexec -n N`` (oversubscribed on
 a small machine); they check behaviour, not speed (benchmarks/queue_scale.py
-measures that).
+measures that). Nothing here depends on how fast the machine is: which ranks
+compute is made certain by a rendezvous (each rank's first task waits until
+every rank expected to compute holds one), the order by the coordinator's own
+hand-out log, and a hang by the generous cap of the subprocess.
 """
 
 from __future__ import annotations
@@ -10,20 +13,19 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 
 from _sweeputil import MPIEXEC, env
 
 SCRIPT = r"""
-import json, sys, time
+import json, os, sys, time
 import mpi4py
 args = json.loads(sys.argv[1])
 if args.get("serialized"):
     mpi4py.rc.thread_level = "serialized"
 from mpi4py import MPI
-from chaints import queue
+from chaints.parallel import queue
 
 world = MPI.COMM_WORLD
 rank = world.Get_rank()
@@ -43,12 +45,44 @@ class Logged:
         return batch
 
 
+handed = []  # rank 0: every batch the queue takes from its pending tasks, in order
+if rank == 0:
+    take = queue._Pending.take
+
+    def logged_take(self, k):
+        batch = take(self, k)
+        if batch:
+            handed.append(batch)
+        return batch
+
+    queue._Pending.take = logged_take
+
+arrived = False
+
+
+def rendezvous():
+    # a rank's first task waits until every rank in args["meet"] holds a task: then each of
+    # them computes at least one, whatever the machine's load (cap: RENDEZVOUS_CAP s)
+    global arrived
+    if arrived or "meet" not in args:
+        return
+    arrived = True
+    folder = args["folder"]
+    open(os.path.join(folder, f"rank-{rank}"), "w").close()
+    want = {f"rank-{r}" for r in args["meet"]}
+    deadline = time.monotonic() + RENDEZVOUS_CAP
+    while not want <= set(os.listdir(folder)):
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"rendezvous: {sorted(os.listdir(folder))} of {sorted(want)}")
+        time.sleep(0.01)
+
+
 def work(task):
     if rank == args.get("fail_rank"):
         raise RuntimeError("injected failure in a task")
-    start = time.monotonic()
+    rendezvous()
     time.sleep(args.get("sleep", 0.0))
-    return {"task": task, "rank": rank, "start": start}
+    return {"task": task, "rank": rank}
 
 
 got = []
@@ -67,15 +101,28 @@ tasks = list(range(args["tasks"])) if rank == 0 else []
 queue.run_queue(tasks, work, comm, on_result, **kw)
 batches = world.gather(comm.batches if rank else [], root=0)
 if rank == 0:
-    print("RESULT " + json.dumps({"got": got, "batches": batches, "spread": queue.SPREAD}))
+    out = {"got": got, "batches": batches, "handed": handed, "spread": queue.SPREAD}
+    print("RESULT " + json.dumps(out))
 """
 
+#: seconds a rank waits at the rendezvous before the script fails (a generous cap: the
+#: ranks normally meet within milliseconds, oversubscribed and loaded within seconds)
+RENDEZVOUS_CAP = 240
+#: seconds before a launch counts as hung
+LAUNCH_CAP = 600
 
-def launch(tmp_path, ranks: int, timeout: float = 120, **args) -> subprocess.CompletedProcess:
+
+def launch(tmp_path, ranks: int, meet=None, **args) -> subprocess.CompletedProcess:
+    """Run the script on ``ranks`` ranks; ``meet``: the ranks that must each compute a task."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     script = tmp_path / "queue_script.py"
-    script.write_text(SCRIPT)
+    script.write_text(SCRIPT.replace("RENDEZVOUS_CAP", str(RENDEZVOUS_CAP)))
+    if meet is not None:
+        folder = tmp_path / "rendezvous"
+        folder.mkdir()
+        args.update(meet=sorted(meet), folder=str(folder))
     cmd = [MPIEXEC, "-n", str(ranks), sys.executable, str(script), json.dumps(args)]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env())
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=LAUNCH_CAP, env=env())
 
 
 def result(proc: subprocess.CompletedProcess) -> dict:
@@ -92,13 +139,10 @@ def assert_each_once(out: dict, tasks: int) -> None:
 @pytest.mark.mpi
 @pytest.mark.petsc
 def test_every_task_runs_once_and_every_result_arrives(tmp_path, ranks):
-    out = result(launch(tmp_path, ranks, tasks=40, sleep=0.005))
+    # rank 0 computes too on up to ROOT_COMPUTES_MAX ranks: every rank takes a task
+    out = result(launch(tmp_path, ranks, meet=range(ranks), tasks=40))
     assert_each_once(out, 40)
-    ran = {r["rank"] for r in out["got"]}
-    if ranks <= 3:  # rank 0 computes too on a small communicator
-        assert ran == set(range(ranks))
-    else:
-        assert len(ran) > 1
+    assert {r["rank"] for r in out["got"]} == set(range(ranks))
 
 
 @pytest.mark.parametrize(("ranks", "tasks"), [(8, 3), (8, 0), (2, 0), (1, 0)])
@@ -112,7 +156,7 @@ def test_more_ranks_than_tasks_and_no_tasks(tmp_path, ranks, tasks):
 @pytest.mark.mpi
 @pytest.mark.petsc
 def test_without_thread_multiple_rank_0_only_coordinates(tmp_path):
-    out = result(launch(tmp_path, 3, tasks=20, sleep=0.005, serialized=True))
+    out = result(launch(tmp_path, 3, meet={1, 2}, tasks=20, serialized=True))
     assert_each_once(out, 20)
     assert {r["rank"] for r in out["got"]} == {1, 2}
 
@@ -120,20 +164,20 @@ def test_without_thread_multiple_rank_0_only_coordinates(tmp_path):
 @pytest.mark.mpi
 @pytest.mark.petsc
 def test_rank_0_computes_only_if_asked(tmp_path):
-    out = result(launch(tmp_path, 3, tasks=20, sleep=0.005, root_computes=False))
+    out = result(launch(tmp_path / "no", 3, meet={1, 2}, tasks=20, root_computes=False))
     assert {r["rank"] for r in out["got"]} == {1, 2}
-    out = result(launch(tmp_path, 3, tasks=20, sleep=0.005, root_computes=True))
-    assert 0 in {r["rank"] for r in out["got"]}
+    out = result(launch(tmp_path / "yes", 3, meet={0, 1, 2}, tasks=20, root_computes=True))
+    assert {r["rank"] for r in out["got"]} == {0, 1, 2}
 
 
 @pytest.mark.mpi
 @pytest.mark.petsc
-def test_tasks_start_in_the_given_order(tmp_path):
-    """Tasks 0, 1, 2, ... start in that order, up to the ranks running at once."""
+def test_tasks_are_handed_out_in_the_given_order(tmp_path):
+    """Tasks 0, 1, 2, ... leave the coordinator in that order, each once, whoever takes them."""
     ranks, tasks = 4, 60
     out = result(launch(tmp_path, ranks, tasks=tasks, sleep=0.01))
-    started = [r["task"] for r in sorted(out["got"], key=lambda r: r["start"])]
-    assert all(abs(pos - task) <= 2 * ranks for pos, task in enumerate(started)), started
+    assert [t for batch in out["handed"] for t in batch] == list(range(tasks))
+    assert_each_once(out, tasks)
 
 
 @pytest.mark.mpi
@@ -142,9 +186,7 @@ def test_a_loaded_coordinator_batches_and_ends_with_single_tasks(tmp_path):
     """A slow on_result keeps the coordinator busy: batches grow, all tasks go out once,
     each batch is consecutive tasks within the rule's bounds, the last ones single."""
     ranks, tasks, max_batch = 4, 600, 8
-    out = result(
-        launch(tmp_path, ranks, tasks=tasks, slow_result=0.003, max_batch=max_batch, timeout=300)
-    )
+    out = result(launch(tmp_path, ranks, tasks=tasks, slow_result=0.003, max_batch=max_batch))
     assert_each_once(out, tasks)
     batches = [b for worker in out["batches"][1:] for b in worker if b]
     handed = sorted(t for b in batches for t in b)
@@ -173,21 +215,20 @@ def test_a_loaded_coordinator_batches_and_ends_with_single_tasks(tmp_path):
 @pytest.mark.mpi
 @pytest.mark.petsc
 def test_an_exception_anywhere_aborts_every_rank(tmp_path, args, where):
-    t0 = time.monotonic()
-    proc = launch(tmp_path, 4, timeout=60, tasks=200, sleep=0.01, **args)
+    # a rank left waiting would hang the job: launch's cap (LAUNCH_CAP) fails the test then
+    proc = launch(tmp_path, 4, tasks=200, sleep=0.01, **args)
     assert proc.returncode != 0
     assert where in proc.stderr and "injected failure" in proc.stderr, proc.stderr
     if where.endswith("("):
         assert "(coordinator thread)" in proc.stderr or "(main thread)" in proc.stderr
     assert "RESULT" not in proc.stdout
-    assert time.monotonic() - t0 < 30
 
 
 @pytest.mark.petsc
 def test_one_rank_runs_in_order_and_raises_normally():
     from mpi4py import MPI
 
-    from chaints.queue import run_queue
+    from chaints.parallel.queue import run_queue
 
     got = []
     run_queue(range(5), lambda t: None if t == 3 else t * 10, MPI.COMM_SELF, got.append)
@@ -198,7 +239,7 @@ def test_one_rank_runs_in_order_and_raises_normally():
 
 @pytest.mark.petsc
 def test_batch_size_follows_the_coordinators_load():
-    from chaints.queue import SPREAD, WINDOW, Batcher
+    from chaints.parallel.queue import SPREAD, WINDOW, Batcher
 
     left = 10**6
     light = Batcher(ranks=10, max_batch=8)

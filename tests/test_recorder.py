@@ -1,6 +1,6 @@
 """The TS monitor and the phase events on a fake TS whose interpolant is a polynomial.
 
-No PETSc: :class:`chaints.recorder.Recorder` sees the TS only through
+No PETSc: :class:`chaints.solver.recorder.Recorder` sees the TS only through
 ``interpolate``/``getPrevTime`` and the chain through two callables, so the
 frame interpolation and the Gauss quadrature of the dissipated work can be
 checked against exact answers.
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
-from chaints.case import Case
-from chaints.events import PhaseEvents
-from chaints.recorder import Recorder
-from chaints.state import ChainState
+from chaints.model.state import ChainState
+from chaints.schema.case import Case
+from chaints.solver.events import PhaseEvents
+from chaints.solver.recorder import Recorder
 
 # u(t) = 4 components, each a polynomial (coefficients in increasing powers)
 COEFFS = np.array(

@@ -1,5 +1,5 @@
 """What the commands do before any work, and when the disk refuses results: the checks of
-chaints.solvercheck, chaints.paths and chaints.store wired into run, sweep and fit, on 1 and
+solver.check, _util.paths and store.folder wired into run, sweep and fit, on 1 and
 2 ranks (one line, the exit status, no rank left waiting)."""
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import pytest
 import yaml
 from test_disk import tmpfs
 
-from chaints import sweep
-from chaints.atomicfile import WriteError
+from chaints._util.atomicfile import WriteError
 from chaints.errors import OutputError
-from chaints.study import load_study
+from chaints.parallel import sweep
+from chaints.schema.study import load_study
 
 from _sweeputil import CHAINTS, MPIEXEC, TINY_BASE, chaints, env, write_study
 

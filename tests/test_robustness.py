@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from chaints.box import BOX, outside_box
-from chaints.study import load_study
+from chaints.schema.box import BOX, outside_box
+from chaints.schema.study import load_study
 
 from _sweeputil import chaints, write_study
 

@@ -12,12 +12,12 @@ import pytest
 import xarray as xr
 from scipy.stats import qmc
 
-from chaints.dataset import build, merge
 from chaints.errors import InputError
-from chaints.quantities import PARAMETERS
-from chaints.status import study_status
-from chaints.store import case_attrs, case_path, read_study, write_study_file
-from chaints.study import from_definition, load_study, make_study, sample_values
+from chaints.schema.quantities import PARAMETERS
+from chaints.schema.study import from_definition, load_study, make_study, sample_values
+from chaints.store.dataset import build, merge
+from chaints.store.folder import case_attrs, case_path, read_study, write_study_file
+from chaints.store.status import study_status
 
 import synthetic
 from _sweeputil import chaints, write_study
@@ -299,7 +299,7 @@ def test_merge_and_status_rebuild_the_sampled_cases(synthetic_sample, tmp_path):
 def test_map_of_a_sample_draws_points(synthetic_sample):
     import matplotlib.pyplot as plt
 
-    from postprocess import io, maps
+    from chaints.plot import io, maps
 
     study, nc = synthetic_sample
     ds = io.load_dataset(nc)

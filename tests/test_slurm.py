@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from chaints.quantities import METRICS
+from chaints.schema.quantities import METRICS
 
 from _sweeputil import assert_same_metrics, chaints, env, write_study
 

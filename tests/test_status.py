@@ -9,10 +9,10 @@ import time
 import pytest
 from test_dataset import fake_case
 
-from chaints.batchjob import end_time
 from chaints.cli import main
-from chaints.status import format_status, study_status
-from chaints.study import SECONDS_PER_COST, make_study
+from chaints.parallel.batchjob import end_time
+from chaints.schema.study import SECONDS_PER_COST, make_study
+from chaints.store.status import format_status, study_status
 
 
 @pytest.fixture

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from chaints.case import make_case
 from chaints.errors import InputError
-from chaints.study import (
+from chaints.schema.case import make_case
+from chaints.schema.study import (
     case_hash,
     case_json,
     estimated_cost,

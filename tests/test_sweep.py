@@ -15,9 +15,9 @@ import pytest
 import xarray as xr
 import yaml
 
-from chaints import casefile
-from chaints.case import Case
-from chaints.quantities import METRICS, PARAMETERS
+from chaints.schema.case import Case
+from chaints.schema.quantities import METRICS, PARAMETERS
+from chaints.store import casefile
 
 from _sweeputil import (
     CHAINTS,
@@ -276,7 +276,7 @@ def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
 ABORT_SCRIPT = """
 import sys
 from mpi4py import MPI
-import chaints.sweep as sw
+import chaints.parallel.sweep as sw
 from chaints.cli import main
 real = sw.run_one
 def run_one(study, sc, petsc_args, rank, ledger):

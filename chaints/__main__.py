@@ -1,0 +1,7 @@
+"""``python -m chaints``: the ``chaints`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

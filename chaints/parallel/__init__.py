@@ -1,0 +1,7 @@
+"""Many cases on MPI: the task queue, the collective steps, a study's sweep.
+
+The dynamic queue over a communicator (:mod:`~chaints.parallel.queue`), the
+batch job's end (:mod:`~chaints.parallel.batchjob`), progress lines
+(:mod:`~chaints.parallel.progress`) and the sweep (:mod:`~chaints.parallel.sweep`).
+Importing this package starts nothing; its modules import mpi4py.
+"""

@@ -1,0 +1,6 @@
+"""What a user writes: the case, study and parameter-box schemas, and the names of quantities.
+
+Pydantic models validate case and study files; every error is one
+:class:`~chaints.errors.InputError` line naming the key, the value and what
+is allowed. Needs neither PETSc nor MPI.
+"""

@@ -1,0 +1,374 @@
+"""Case files of a study -> one CF-1.10 / ACDD-1.3 netCDF dataset, written atomically; merge.
+
+The dataset ``<output>/<study name>.nc`` (netCDF-4):
+
+* one dimension per swept key, named after it, with the swept values as
+  coordinate (``combine: product``); or one dimension ``case`` with every
+  swept key as a coordinate on it (``combine: zip``);
+* ``t``, the study's frame times (:func:`frame_grid`): every case's
+  ``k / fps`` up to its ``t_end``, exact. Named ``t`` as in the case files,
+  not ``time``: CF tools take a coordinate named ``time`` for a calendar
+  time ("<units> since <date>"), and this is seconds since release;
+* every other resolved parameter as a coordinate with ``units`` (but text
+  keys) and ``long_name``: scalar (0-d) when the cases share it, so that
+  datasets of two studies combine (:func:`chaints.store.readers.open_study`), on
+  the sweep's dimensions when it follows a swept key (``k_contact`` defaults
+  to ``k_c``). A null value (``stop_after_fall``, ``max_wall``,
+  ``reference_elements`` not set) is NaN, the ``petsc`` mapping its JSON text;
+* every metric of :data:`chaints.schema.quantities.METRICS` (float, NaN when absent),
+  ``status`` ("ok", "failed" or "missing": no valid case file) and ``reason``,
+  the solver statistics (``t_reached`` among them) and ``case_file``;
+* ``tip_y(..., t)`` and ``support_tension(..., t)``, NaN where a case wrote
+  no frame (:data:`PADDING`);
+* ``Conventions``, ``title``, the ACDD attributes (:func:`metadata`),
+  ``history``, ``source``, ``references``, versions and ``study`` (the study
+  file's text).
+
+Only one case's trajectories are in memory at a time: the summary variables
+go through xarray, then the time series are appended case by case with
+netCDF4 into the temporary file, which is renamed into place at the end.
+
+Every numeric array variable carries HDF5's Fletcher-32 checksum (netCDF-C,
+h5py and xarray refuse damaged data); text variables and 0-d coordinates
+cannot. A case whose file is damaged (:class:`chaints.store.folder.Results`) is
+``missing``, its reason says why. A disk that refuses the dataset is one
+:class:`chaints._util.atomicfile.WriteError`.
+"""
+
+from __future__ import annotations
+
+import getpass
+import json
+import math
+from collections.abc import Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, get_args
+
+import netCDF4
+import numpy as np
+import xarray as xr
+
+from .._util.atomicfile import atomic_path
+from .._version import __version__
+from ..schema.case import Case
+from ..schema.quantities import METRICS, PARAMETERS, SOLVER_STATS
+from ..schema.study import Study, StudyCase
+from . import casefile
+from .folder import Results, adopt_flat_layout, case_path, read_study
+from .ledger import Entry
+
+#: versions each case file records (:func:`chaints.solver.run.versions`); the dataset says which ran
+VERSION_KEYS = (
+    "chaints_version",
+    "petsc_version",
+    "petsc4py_version",
+    "mpi_library",
+    "mpi4py_version",
+)
+#: time series on the common frame times -> (units, long_name)
+SERIES: dict[str, tuple[str, str]] = {
+    "tip_y": ("m", "vertical position of the tip P"),
+    "support_tension": ("N", "tension at the fixed end |F_O|"),
+}
+#: what the NaN of the time series mean (their ``comment``, and the dataset's)
+PADDING = (
+    "tip_y and support_tension are NaN at the frame times a case did not write: after its "
+    "t_reached (a run that stopped stop_after_fall after t_fall, or failed), between its "
+    "frames where another case has a higher fps, and everywhere for status 'missing'"
+)
+#: (units, long_name) of the case key that PARAMETERS leaves out
+PETSC_OPTIONS = ("", "PETSc options of the case (JSON mapping)")
+#: case keys that may be null in a resolved case (``resolved()`` fills k_contact in)
+NULLABLE = tuple(
+    k
+    for k, f in Case.model_fields.items()
+    if type(None) in get_args(f.annotation) and k != "k_contact"
+)
+KEYWORDS = "falling chain, folded chain, whip, discrete chain model, parameter study, PETSc"
+
+
+def dataset_path(study: Study) -> Path:
+    return study.output / f"{study.name}.nc"
+
+
+def build(
+    study: Study,
+    *,
+    history: str,
+    petsc_options: list[str] | None = None,
+    path: str | Path | None = None,
+) -> Path:
+    """Write the study's dataset from its output folder; returns its path.
+
+    Each case comes from the ledger when it holds a record of the case file
+    on disk (:class:`chaints.store.folder.Results`), else from the case file. The
+    time series are written one ledger file (or case file) at a time, so
+    memory does not grow with the number of cases.
+    """
+    out = Path(path) if path is not None else dataset_path(study)
+    results = Results(study, damaged_action="left out of the dataset (status missing)")
+    found = {sc.index: results.lookup(sc) for sc in study.cases}
+    times = frame_grid(study)
+    ds = _summary_dataset(study, found, times, history, petsc_options, results.damaged)
+    # a refused write (netCDF-C's "HDF error" included) is atomic_path's WriteError
+    with atomic_path(out) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
+        coordinates = " ".join(str(k) for k in ds.coords if k not in ds.dims)
+        _append_series(tmp, study, results, found, times, coordinates)
+    return out
+
+
+def cf_encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
+    """Fletcher-32 on every numeric array variable (chunked); no _FillValue on coordinates
+    (CF 2.5.1; xarray gives float variables one). The sweep's dataset and a fit's report."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, var in ds.variables.items():
+        enc: dict[str, Any] = {"_FillValue": None} if name in ds.coords else {}
+        if var.ndim and var.dtype.kind in "biuf":
+            enc["fletcher32"] = True
+        out[str(name)] = enc
+    return out
+
+
+def frame_grid(study: Study) -> np.ndarray:
+    """The dataset's ``t``: the union of every case's :meth:`chaints.schema.case.Case.frame_times`.
+
+    From the study alone (``fps`` and ``t_end``), so it is the full grid
+    whatever ran; equal times of different ``fps`` are bitwise equal, so the
+    union needs no rounding.
+    """
+    grids = {(sc.case.fps, sc.case.t_end): sc.case for sc in study.cases}
+    return np.unique(np.concatenate([c.frame_times() for c in grids.values()]))
+
+
+def _position(study: Study, sc: StudyCase) -> tuple[int, ...]:
+    return sc.sweep_index if study.combine == "product" else (sc.index,)
+
+
+def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
+    """The ledger's series (time, tip_y, support_tension) of one case, from its file."""
+    return casefile.series(casefile.read_arrays(case_path(study, sc), list(casefile.SERIES_ARRAYS)))
+
+
+def _series(
+    study: Study, results: Results, found: dict
+) -> Iterator[tuple[StudyCase, dict[str, np.ndarray]]]:
+    """(study case, its series) of every done case: from case files, then the ledger."""
+    by_entry: dict[Entry, StudyCase] = {}
+    for sc in study.cases:
+        entry, summary = found[sc.index]
+        if entry is not None:
+            by_entry[entry] = sc
+        elif summary is not None:
+            yield sc, _file_series(study, sc)
+    for entry, data in results.ledger.series(list(by_entry)):
+        yield by_entry[entry], data
+
+
+def _summary_dataset(
+    study: Study,
+    found: dict,
+    times: np.ndarray,
+    history: str,
+    petsc_options: list[str] | None,
+    damaged: dict[int, str] | None = None,
+) -> xr.Dataset:
+    """Every variable but the time series, with CF attributes; ``damaged``: the reason
+    (by case index) of the cases whose file is damaged."""
+    dims, shape, cases = study.dims, study.shape, study.cases
+
+    def grid(fill, dtype):
+        return np.full(shape, fill, dtype=dtype)
+
+    data: dict[str, np.ndarray] = {k: grid(np.nan, float) for k in (*METRICS, *SOLVER_STATS)}
+    status = grid("missing", object)
+    reason = grid("no complete case file", object)
+    files = grid("", object)
+    for sc in cases:
+        at = _position(study, sc)
+        files[at] = case_path(study, sc).relative_to(study.output).as_posix()
+        s = found[sc.index][1]
+        if s is None:
+            if damaged and sc.index in damaged:
+                reason[at] = f"damaged case file ({damaged[sc.index]})"
+            continue
+        status[at], reason[at] = s["status"], s["reason"]
+        for k in METRICS:
+            data[k][at] = s["metrics"].get(k, math.nan)
+        for k in SOLVER_STATS:  # absent from older records and case files: NaN
+            v = s["solver"].get(k)
+            data[k][at] = float(v) if isinstance(v, (int, float)) else math.nan
+
+    coords: dict[str, Any] = {}
+    for key, values in study.sweep.items():
+        dim = key if study.combine == "product" else "case"
+        arr = np.array(values, dtype=object if isinstance(values[0], str) else None)
+        coords[key] = xr.Variable(dim, arr, parameter_attrs(key))
+    if study.combine == "zip":
+        coords["case"] = xr.Variable(
+            "case", np.arange(len(cases)), {"long_name": "case number in the study"}
+        )
+    coords["t"] = xr.Variable(
+        "t",
+        times,
+        {
+            "units": "s",
+            "long_name": "time since release",
+            "comment": "k / fps up to t_end of every case, the union over the study",
+        },
+    )
+    # the other resolved parameters: scalar when constant, else over the sweep's dimensions
+    resolved = [sc.case.resolved() for sc in cases]
+    for key in dict.fromkeys(k for r in resolved for k in r):  # atol_velocity: where given
+        if key in study.sweep:
+            continue
+        vals = [r.get(key) for r in resolved]
+        if all(v == vals[0] for v in vals):
+            coords[key] = xr.Variable((), _parameter_value(vals[0]), parameter_attrs(key))
+        else:  # follows a swept key (k_contact defaults to k_c)
+            arr = np.empty(shape, dtype=object)
+            for sc, v in zip(cases, vals, strict=True):
+                arr[_position(study, sc)] = _parameter_value(v)
+            coords[key] = xr.Variable(dims, np.array(arr.tolist()), parameter_attrs(key))
+
+    vars_: dict[str, Any] = {}
+    for k, (units, long_name) in METRICS.items():
+        vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
+    vars_["status"] = xr.Variable(dims, status, {"long_name": "case status: ok, failed or missing"})
+    vars_["reason"] = xr.Variable(dims, reason, {"long_name": "why a case failed"})
+    for k, (units, long_name) in SOLVER_STATS.items():
+        vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
+    vars_["case_file"] = xr.Variable(
+        dims, files, {"long_name": "case file (netCDF-4), relative to the output folder"}
+    )
+
+    attrs: dict[str, Any] = {
+        "Conventions": "CF-1.10, ACDD-1.3",
+        "title": study.title,
+        **metadata(study),
+        "date_created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "history": history,
+        "source": f"chaints {__version__}",
+        "references": casefile.REFERENCES,
+        "comment": PADDING,
+        **_versions(s for _, s in found.values()),
+        "study_name": study.name,
+        "combine": study.combine,
+        "petsc_options": json.dumps(list(petsc_options or [])),
+        "study": study.text,
+    }
+    return xr.Dataset(vars_, coords=coords, attrs=attrs)
+
+
+def parameter_attrs(key: str) -> dict[str, str]:
+    """``long_name``, ``units`` (text keys have none) and, for a key that may be null,
+    a ``comment`` that NaN means null."""
+    units, long_name = PETSC_OPTIONS if key == "petsc" else PARAMETERS[key]
+    attrs = {"units": units, "long_name": long_name} if units else {"long_name": long_name}
+    if key in NULLABLE:
+        attrs["comment"] = "NaN: not set (null in the case)"
+    return attrs
+
+
+def _parameter_value(value: Any) -> Any:
+    """A resolved case value as a netCDF value: None -> NaN, the petsc mapping -> JSON."""
+    if value is None:
+        return math.nan
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def metadata(study: Study) -> dict[str, str]:
+    """ACDD attributes: the study's ``metadata:`` over defaults for ``summary``,
+    ``keywords``, ``license`` (not specified) and ``creator_name`` (the login name)."""
+    swept = (" x " if study.combine == "product" else ", ").join(study.sweep)
+    try:
+        login = getpass.getuser()
+    except (KeyError, OSError):  # no user name in the environment nor the password database
+        login = "unknown"
+    defaults = {
+        "summary": (
+            "Phase metrics (fall time, whip, rebound, buckling, support force, wave speed), "
+            "tip height and support tension against time of the free-falling U-folded chain "
+            f"(discrete bead model of Markou et al. 2023): {len(study.cases)} cases over "
+            f"{swept}, simulated with chaints on PETSc TS"
+        ),
+        "keywords": KEYWORDS,
+        "license": "not specified (the study file's metadata: license: sets it)",
+        "creator_name": login,
+    }
+    return {**defaults, **study.metadata}
+
+
+def _versions(summaries) -> dict[str, str]:
+    """Each of :data:`VERSION_KEYS` over the cases ("; "-joined when they differ)."""
+    seen: dict[str, set[str]] = {k: set() for k in VERSION_KEYS}
+    for s in summaries:
+        for k in VERSION_KEYS:
+            if s is not None and s["versions"].get(k) is not None:
+                seen[k].add(str(s["versions"][k]))
+    return {k: "; ".join(sorted(v)) or "unknown" for k, v in seen.items()}
+
+
+def _append_series(
+    tmp: Path,
+    study: Study,
+    results: Results,
+    found: dict,
+    times: np.ndarray,
+    coordinates: str,
+) -> None:
+    """Add ``tip_y`` and ``support_tension``, streamed from the ledger and the case files.
+
+    Each case's frames go to the grid times they equal exactly (:func:`frame_grid`).
+    """
+    with netCDF4.Dataset(tmp, "a") as nc:
+        dims = (*study.dims, "t")
+        chunks = [1] * len(study.dims) + [len(times)]
+        var = {}
+        for name, (units, long_name) in SERIES.items():
+            v = nc.createVariable(
+                name,
+                "f8",
+                dims,
+                fill_value=np.nan,
+                zlib=True,
+                complevel=4,
+                fletcher32=True,
+                chunksizes=chunks,
+            )
+            v.units, v.long_name, v.comment = units, long_name, PADDING
+            if coordinates:  # the scalar parameters apply to the series too (CF 5.7)
+                v.coordinates = coordinates
+            var[name] = v
+        for sc, data in _series(study, results, found):
+            t = data["time"]
+            if not t.size:
+                continue
+            pos = np.searchsorted(times, t)
+            if pos[-1] >= len(times) or not np.array_equal(times[pos], t):
+                raise ValueError(
+                    f"{case_path(study, sc)}: frame times are not k / fps up to t_end "
+                    f"(fps {sc.case.fps!r}, t_end {sc.case.t_end!r})"
+                )
+            at = _position(study, sc)
+            for name in SERIES:
+                if name in data:
+                    row = np.full(len(times), np.nan)
+                    row[pos] = data[name]
+                    var[name][at] = row
+
+
+def merge(
+    output_dir: str | Path, *, history: str, study_file: str | Path | None = None
+) -> tuple[Path, Study]:
+    """Rebuild the dataset of the study in ``output_dir`` from its records and case files.
+
+    The study is ``study_file`` if given, else the one the folder stores
+    (:func:`chaints.store.folder.read_study`).
+    """
+    adopt_flat_layout(output_dir)
+    study = read_study(output_dir, study_file)
+    return build(study, history=history), study

@@ -1,0 +1,92 @@
+"""What is left of a study: done, failed and remaining cases, and the core-hours still needed.
+
+``chaints status OUTPUT_DIR`` runs nothing: it reads the output folder
+(:class:`chaints.store.Results`, the ledger first) and prices the remaining
+cases by their estimated cost at the seconds per cost unit this study's
+finished cases took (:func:`chaints.study.seconds_per_cost`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..schema.study import Study, seconds_per_cost
+from .folder import Results
+
+
+@dataclass
+class StudyStatus:
+    """Counts and core-hours of one study's output folder."""
+
+    study: str
+    output: str
+    cases: int
+    ok: int
+    failed: int
+    remaining: int
+    done_core_hours: float
+    remaining_core_hours: float
+    seconds_per_cost: float
+    calibrated_on: int  # finished cases behind seconds_per_cost (0: the built-in guess)
+    failures: list[dict[str, str]] = field(default_factory=list)  # the first few, with reasons
+
+
+def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
+    """Read ``study``'s output folder and count what is done and what is left."""
+    results = Results(study, damaged_action="not counted as done")
+    ok = failed = 0
+    done_seconds = 0.0
+    samples: list[tuple[float, float]] = []
+    remaining = []
+    failures = []
+    for sc in study.cases:
+        s = results.summary(sc)
+        if s is None:
+            remaining.append(sc)
+            continue
+        wall = float(s["solver"].get("wall_time", math.nan))
+        if math.isfinite(wall):
+            done_seconds += wall
+            samples.append((sc.cost, wall))
+        if s["status"] == "ok":
+            ok += 1
+        else:
+            failed += 1
+            if len(failures) < max_failures:
+                failures.append({"case": sc.label(), "reason": s["reason"]})
+    rate = seconds_per_cost(samples)
+    return StudyStatus(
+        study=study.name,
+        output=str(study.output),
+        cases=len(study.cases),
+        ok=ok,
+        failed=failed,
+        remaining=len(remaining),
+        done_core_hours=done_seconds / 3600,
+        remaining_core_hours=sum(sc.cost for sc in remaining) * rate / 3600,
+        seconds_per_cost=rate,
+        calibrated_on=len(samples),
+        failures=failures,
+    )
+
+
+def format_status(st: StudyStatus) -> str:
+    """The human-readable report of :func:`study_status`."""
+    basis = (
+        f"{st.calibrated_on} finished cases"
+        if st.calibrated_on
+        else "the built-in guess (no case finished yet)"
+    )
+    lines = [
+        f"study {st.study} in {Path(st.output)}: {st.cases} cases",
+        f"  done       {st.ok + st.failed:>8}  ({st.ok} ok, {st.failed} failed), "
+        f"{st.done_core_hours:.3g} core-hours",
+        f"  remaining  {st.remaining:>8}  about {st.remaining_core_hours:.3g} core-hours "
+        f"({st.seconds_per_cost:.3g} s per cost unit, from {basis})",
+    ]
+    lines += [f"  failed: {f['case']}: {f['reason']}" for f in st.failures]
+    if st.failed > len(st.failures):
+        lines.append(f"  ({st.failed - len(st.failures)} more failed cases)")
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Independent implementations the tests (and benchmarks/) compare chaints with."""
