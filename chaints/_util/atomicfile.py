@@ -38,7 +38,8 @@ class WriteError(OSError):
     def __str__(self) -> str:
         return self.message
 
-    def __reduce__(self):  # pickled to other MPI ranks whole
+    def __reduce__(self) -> tuple[type[WriteError], tuple[Path, str, int | None]]:
+        # pickled to other MPI ranks whole
         return WriteError, (self.path, self.reason, self.errno)
 
 
@@ -56,7 +57,9 @@ def write_error(path: str | Path, err: BaseException) -> WriteError | None:
     if isinstance(err, (OSError, RuntimeError)):
         found = probe(Path(path).parent)
         if found is not None:
-            return WriteError(path, os.strerror(found.errno), found.errno)
+            # an OSError raised without an errno (by hand, not by the OS) has only its text
+            reason = os.strerror(found.errno) if found.errno is not None else str(found)
+            return WriteError(path, reason, found.errno)
     return None
 
 

@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
 
 #: the signals :func:`handling` turns into a stop request
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
@@ -72,7 +73,7 @@ def name(signum: int) -> str:
 FORCE_AFTER = 1.0
 
 
-def _handler(signum: int, frame) -> None:
+def _handler(signum: int, frame: FrameType | None) -> None:
     if _requested and signum == signal.SIGINT and pending_for() > FORCE_AFTER:
         raise KeyboardInterrupt  # a second Ctrl-C: no more waiting for a safe point
     request(signum)

@@ -79,7 +79,9 @@ def measure(time: np.ndarray, X: np.ndarray, t_stop: float) -> dict[str, float]:
     t0, t1 = time[frames[k - 1]], time[frames[k]]
     e0, e1 = max(excess[k - 1], 0.0), excess[k]
     onset = t1 - (e1 - THRESHOLD) * (t1 - t0) / (e1 - e0)
-    start, dev = strand_deviation(X[frames[peak]])
+    found = strand_deviation(X[frames[peak]])
+    assert found is not None  # bows[peak] is finite: that frame has a falling strand
+    start, dev = found
     s = arc_from_tip(X[frames[peak], start:])
     far = int(np.argmax(np.abs(dev)))
     return {

@@ -15,6 +15,7 @@ the ``P_*`` constants below.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numba
 import numpy as np
@@ -40,7 +41,7 @@ import numpy as np
 N_PARAMS = 15
 
 
-def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
+def pack(params: Mapping[str, Any]) -> np.ndarray:
     """Parameter vector of the kernels from a mapping of the model's keys (docs/model.md)."""
     p = np.zeros(N_PARAMS)
     p[P_L0] = params["length"] / params["n_elements"]

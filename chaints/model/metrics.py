@@ -49,13 +49,13 @@ def _wave_speeds(
     case: Case, traj: Trajectory, front: tuple[np.ndarray, np.ndarray]
 ) -> dict[str, float]:
     """Front speed and sqrt(N / mu) at the front, both over the whip window's frames."""
-    front, element = front
+    position, element = front
     window = traj.phases["t_whip_start"], traj.phases["t_whip_end"]
     mu = case.mass / case.length
     return {
-        "wave_speed": wave.fit_speed(traj.time, front, *window),
+        "wave_speed": wave.fit_speed(traj.time, position, *window),
         "wave_speed_tension": wave.tension_speed(
-            traj.time, front, element, traj.tension, mu, *window
+            traj.time, position, element, traj.tension, mu, *window
         ),
     }
 
@@ -104,7 +104,9 @@ def compute(
     y_ff = -0.5 * case.g * t[before] ** 2
     lead = float(np.max((y_ff - y_tip[before]) / case.length)) if before.any() else nan
 
-    y_min = float(traj.state_at_fall[0][-1, 1]) if fell else float(np.min(y_tip))
+    at_fall = traj.state_at_fall
+    assert fell == (at_fall is not None)  # PhaseEvents sets the two together
+    y_min = float(at_fall[0][-1, 1]) if at_fall is not None else float(np.min(y_tip))
     a_max, t_amax = best("a_tip")
     ten, t_ten = best("tension")
     fx, t_fx = best("fx")
@@ -113,8 +115,8 @@ def compute(
 
     pot = potential(energy)
     total = pot + energy["kinetic"]
-    if fell:
-        released = float(pot[0] - potential(_energies(case, *traj.state_at_fall)))
+    if at_fall is not None:
+        released = float(pot[0] - potential(_energies(case, *at_fall)))
         w_fall = traj.dissipated_at_fall
     else:
         released = float(np.max(pot[0] - pot))

@@ -151,7 +151,8 @@ def plot(
             for a in artists:
                 a.set_animated(False)
             anim = FuncAnimation(fig, draw, frames=drawn, blit=False)
-            anim.save(output, writer=FFMpegWriter(fps=fps), dpi=DPI)
+            # matplotlib's stub says an int; ffmpeg's -framerate takes any rate (--fps is a float)
+            anim.save(output, writer=FFMpegWriter(fps=fps), dpi=DPI)  # type: ignore[arg-type]
         else:
             _write_gif(fig, ax, artists, drawn, draw, output, fps)
         plt.close(fig)

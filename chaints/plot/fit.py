@@ -54,10 +54,15 @@ STAGES = {
     "derivative": (style.COLORS[3], "^"),
     "jacobian": (style.COLORS[4], "D"),
 }
-FAILED = {"color": "#D00000", "marker": "x", "markersize": 7, "markeredgewidth": 1.6}
-FILM = {"color": "#555555", "marker": ".", "markersize": 3, "linestyle": "none"}
-MODEL = {"color": style.COLORS[1], "linewidth": 1.3, "zorder": 3}
-BAND = {"color": style.COLORS[5], "alpha": 0.25, "lw": 0, "zorder": 1}
+FAILED: dict[str, Any] = {
+    "color": "#D00000",
+    "marker": "x",
+    "markersize": 7,
+    "markeredgewidth": 1.6,
+}
+FILM: dict[str, Any] = {"color": "#555555", "marker": ".", "markersize": 3, "linestyle": "none"}
+MODEL: dict[str, Any] = {"color": style.COLORS[1], "linewidth": 1.3, "zorder": 3}
+BAND: dict[str, Any] = {"color": style.COLORS[5], "alpha": 0.25, "lw": 0, "zorder": 1}
 RESIDUAL_COLORS = {"y": style.COLORS[0], "x": style.COLORS[2]}
 #: symbols of the fit's own parameter (the model's are in :data:`chaints.plot.io.SYMBOLS`)
 SYMBOLS = {**io.SYMBOLS, "t_offset": "$t_{offset}$"}

@@ -95,8 +95,7 @@ class CaseData:
         return math.sqrt(2.0 * self.length / self.g)
 
     def metric(self, name: str) -> float:
-        value = self.metrics.get(name, math.nan)
-        return float(value) if value is not None else math.nan
+        return float(self.metrics.get(name, math.nan))
 
 
 def _check_exists(path: Path) -> None:

@@ -93,10 +93,10 @@ def map_figure(
     dims = io.swept_dims(da)
     if dims == ["case"]:
         return _case_figure(ds, da, source, metric, x_key, y_key)
-    for k in (x_key, y_key):
-        if k is not None and k not in dims:
+    for key in (x_key, y_key):
+        if key is not None and key not in dims:
             raise InputError(
-                f"{source}: '{k}' is not a swept dimension of '{metric}' "
+                f"{source}: '{key}' is not a swept dimension of '{metric}' "
                 f"(swept: {', '.join(dims) or 'none'})"
             )
     if not dims:
@@ -311,7 +311,7 @@ def convergence_figure(
     with style.figure_style():
         fig, (ax, ae) = plt.subplots(1, 2, figsize=(8.5, 3.8), constrained_layout=True)
         for k, (v, y) in enumerate(lines):
-            lab = "" if v is None else io.format_value(line_key, _scalar(v))
+            lab = "" if line_key is None else io.format_value(line_key, _scalar(v))
             s = style.series(k)
             ax.plot(
                 ne,

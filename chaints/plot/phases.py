@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,8 +50,13 @@ EVENTS = {
 #: the events the zoom is about (milliseconds apart: unreadable on the whole record)
 WHIP_EVENTS = ("t_vmax", "t_whip_start", "t_fall", "t_whip_end")
 DEFAULT_ZOOM_MS = 5.0
-EVENT_LINE = {"color": "#333333", "linestyle": ":", "linewidth": 0.9}
-MARKER = {"color": "black", "markerfacecolor": "white", "markersize": 6, "linestyle": "none"}
+EVENT_LINE: dict[str, Any] = {"color": "#333333", "linestyle": ":", "linewidth": 0.9}
+MARKER: dict[str, Any] = {
+    "color": "black",
+    "markerfacecolor": "white",
+    "markersize": 6,
+    "linestyle": "none",
+}
 
 
 def phases(case: CaseData) -> list[tuple[str, float, float]]:
@@ -199,6 +204,7 @@ def figure(case: CaseData, *, zoom_ms: float = DEFAULT_ZOOM_MS, **_) -> Figure:
                 av, case, 1e3, ("whipping",) if zoom else ("unfolding", "rebounding"), top=False
             )
             if zoom:
+                assert window is not None  # a zoom without a whip was skipped above
                 inside = (t >= window[0]) & (t <= window[1])
                 ah.set_xlim(window[0] * 1e3, window[1] * 1e3)
                 ah.set_ylim(*_limits([y], inside))

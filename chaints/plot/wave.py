@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,9 +43,9 @@ if TYPE_CHECKING:
 
 DEFAULT_ZOOM_MS = 5.0
 DECADES = 4.0  # colour range of the map below its peak
-FRONT = {"color": style.COLORS[2], "linestyle": "-", "linewidth": 1.5}
-FIT = {"color": "white", "linestyle": "--", "linewidth": 1.5}
-TENSION = {"color": "white", "linestyle": ":", "linewidth": 1.5}
+FRONT: dict[str, Any] = {"color": style.COLORS[2], "linestyle": "-", "linewidth": 1.5}
+FIT: dict[str, Any] = {"color": "white", "linestyle": "--", "linewidth": 1.5}
+TENSION: dict[str, Any] = {"color": "white", "linestyle": ":", "linewidth": 1.5}
 
 
 def anchor(case: CaseData) -> float:

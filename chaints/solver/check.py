@@ -103,7 +103,8 @@ def _petsc_message(err: PETSc.Error) -> str:
     """PETSc's own last line of an error (``Unknown TS type: nonsense``), without the rank."""
     lines = [ln.split("]", 1)[-1].strip() for ln in str(err).splitlines()[1:]]
     lines = [ln for ln in lines if ln and "()" not in ln.split(" at ")[0]]
-    return lines[-1] if lines else f"PETSc error code {err.ierr}"
+    # PETSc.Error sets ierr in its __init__; petsc4py's stub does not declare it
+    return lines[-1] if lines else f"PETSc error code {err.ierr}"  # type: ignore[attr-defined]
 
 
 def _set_up(case: Case) -> None:

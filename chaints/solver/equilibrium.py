@@ -21,7 +21,11 @@ from scipy.optimize import brentq
 
 from ..model import kernels
 from ..schema.case import Case
-from .reasons import SNES_REASONS, TS_REASONS
+from .reasons import SNES_REASONS, TS_REASONS, code_of
+
+# The `type: ignore[arg-type]` below are gaps in petsc4py's stubs (3.26): they type array
+# arguments as Sequence, which a numpy array is not, and enum arguments as the class of the
+# named ints instead of int.
 
 RESIDUAL_TOL = 1e-8  # N, max-norm
 #: the residual's rounding floor is about K eps_mach |x| (an element length rounded to one
@@ -143,15 +147,15 @@ class _Statics:
     def set_free(self, u: np.ndarray) -> None:
         self.X[1:-1] = u.reshape(-1, 2)
 
-    def residual(self, snes, U, R) -> None:
+    def residual(self, snes: PETSc.SNES | None, U: PETSc.Vec, R: PETSc.Vec) -> None:
         self.set_free(U.getArray(readonly=True))
         kernels.total_forces(self.X, self.V, self.p, self.m, self.f)
-        R.setArray(-self.f[1:-1].ravel())
+        R.setArray(-self.f[1:-1].ravel())  # type: ignore[arg-type]
 
-    def jacobian(self, snes, U, J, P) -> None:
+    def jacobian(self, snes: PETSc.SNES | None, U: PETSc.Vec, J: PETSc.Mat, P: PETSc.Mat) -> None:
         self.set_free(U.getArray(readonly=True))
         kernels.force_jacobian(self.X, self.V, self.p, self.Kx, self.Kv)
-        P.setValuesCOO(-self.Kx.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
+        P.setValuesCOO(-self.Kx.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)  # type: ignore[arg-type]
         if J != P:
             J.assemble()
 
@@ -164,7 +168,7 @@ def _matrix(st: _Statics) -> PETSc.Mat:
     J = PETSc.Mat().create(comm=PETSc.COMM_SELF)
     J.setSizes(2 * (st.ne - 1))
     J.setType(PETSc.Mat.Type.SEQAIJ)
-    J.setPreallocationCOO(st.rows, st.cols)
+    J.setPreallocationCOO(st.rows, st.cols)  # type: ignore[arg-type]
     return J
 
 
@@ -200,7 +204,7 @@ def _newton(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     snes.solve(None, U)
     st.set_free(U.getArray(readonly=True))
-    return snes.getConvergedReason(), snes.getIterationNumber()
+    return code_of(snes), snes.getIterationNumber()
 
 
 def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
@@ -209,18 +213,26 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     J = _matrix(st)
     ts = pseudo_solver()
 
-    def ifunction(ts_, t, U, Udot, F):
+    def ifunction(ts_: PETSc.TS, t: float, U: PETSc.Vec, Udot: PETSc.Vec, F: PETSc.Vec) -> None:
         st.residual(None, U, F)
         F.axpy(1.0, Udot)
 
-    def ijacobian(ts_, t, U, Udot, shift, A, P):
+    def ijacobian(
+        ts_: PETSc.TS,
+        t: float,
+        U: PETSc.Vec,
+        Udot: PETSc.Vec,
+        shift: float,
+        A: PETSc.Mat,
+        P: PETSc.Mat,
+    ) -> None:
         st.jacobian(None, U, A, P)
         P.shift(shift)
 
-    def monitor(ts_, step, t, U):
+    def monitor(ts_: PETSc.TS, step: int, t: float, U: PETSc.Vec) -> None:
         st.set_free(U.getArray(readonly=True))
         if st.max_residual() <= 0.1 * st.tol:
-            ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+            ts_.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)  # type: ignore[arg-type]
 
     ts.setIFunction(ifunction, PETSc.Vec().createSeq(n, comm=PETSc.COMM_SELF))
     ts.setIJacobian(ijacobian, J, J)
@@ -235,7 +247,7 @@ def _pseudo(st: _Statics, X: np.ndarray) -> tuple[int, int]:
     U = PETSc.Vec().createWithArray(X[1:-1].ravel().copy(), comm=PETSc.COMM_SELF)
     ts.solve(U)
     st.set_free(U.getArray(readonly=True))
-    return ts.getConvergedReason(), ts.getStepNumber()
+    return code_of(ts), ts.getStepNumber()
 
 
 def _solve(case: Case, p: np.ndarray, X: np.ndarray, tol: float) -> tuple[np.ndarray, dict]:

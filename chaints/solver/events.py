@@ -25,6 +25,7 @@ crossing), after the fall for slots 1-3, before it and once fired for 4 and
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -86,7 +87,7 @@ class PhaseEvents:
                 -1.0 if done_apex else vy,
             )
 
-    def postevent(self, ts: Any, events: list[int], t: float, U: Any, forward: bool) -> None:
+    def postevent(self, ts: Any, events: Iterable[int], t: float, U: Any, forward: bool) -> None:
         X, V = self.chain.nodes(U.getArray(readonly=True))
         speed = float(np.hypot(*V[-1]))
         t = float(t)

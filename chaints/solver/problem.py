@@ -32,8 +32,12 @@ from ..model import kernels, state
 from ..model.trajectory import Trajectory
 from ..schema.case import Case
 from .events import PhaseEvents
-from .reasons import SNES_REASONS, TS_REASONS
+from .reasons import SNES_REASONS, TS_REASONS, code_of
 from .recorder import Recorder
+
+# The `type: ignore[arg-type]` below are gaps in petsc4py's stubs (3.26): they type array
+# arguments as Sequence, which a numpy array is not, and enum arguments as the class of the
+# named ints instead of int.
 
 #: seconds a stop request may wait for the next accepted step before the IFunction raises
 STOP_GRACE = 2.0
@@ -65,10 +69,12 @@ class ChainProblem:
         J = PETSc.Mat().create(comm=PETSc.COMM_SELF)
         J.setSizes(self.size)
         J.setType(PETSc.Mat.Type.SEQAIJ)
-        J.setPreallocationCOO(rows.astype(PETSc.IntType), cols.astype(PETSc.IntType))
+        J.setPreallocationCOO(rows.astype(PETSc.IntType), cols.astype(PETSc.IntType))  # type: ignore[arg-type]
         return J
 
-    def ifunction(self, ts, t, U, Udot, F) -> None:
+    def ifunction(
+        self, ts: PETSc.TS, t: float, U: PETSc.Vec, Udot: PETSc.Vec, F: PETSc.Vec
+    ) -> None:
         self.n_function += 1
         if interrupt.requested() and interrupt.pending_for() > STOP_GRACE:
             raise Interrupted(interrupt.requested())  # no step for a while: stop anyway
@@ -84,7 +90,16 @@ class ChainProblem:
             F.getArray(),
         )
 
-    def ijacobian(self, ts, t, U, Udot, shift, J, P) -> None:
+    def ijacobian(
+        self,
+        ts: PETSc.TS,
+        t: float,
+        U: PETSc.Vec,
+        Udot: PETSc.Vec,
+        shift: float,
+        J: PETSc.Mat,
+        P: PETSc.Mat,
+    ) -> None:
         self.n_jacobian += 1
         c = self.chain
         state.jacobian_values(
@@ -98,7 +113,7 @@ class ChainProblem:
             self._Kv,
             self._coo,
         )
-        P.setValuesCOO(self._coo, addv=PETSc.InsertMode.INSERT_VALUES)
+        P.setValuesCOO(self._coo, addv=PETSc.InsertMode.INSERT_VALUES)  # type: ignore[arg-type]
         if J != P:
             J.assemble()
 
@@ -126,7 +141,9 @@ class StepGuard:
     def __call__(self, ts: PETSc.TS) -> None:
         theta = self._chain.bend_angles(ts.getSolution().getArray(readonly=True))
         before, self._theta = self._theta, theta.copy()
-        folded = [] if before is None else np.flatnonzero(np.abs(theta - before) > np.pi)
+        folded: list[int] | np.ndarray = (
+            [] if before is None else np.flatnonzero(np.abs(theta - before) > np.pi)
+        )
         if signum := interrupt.requested():
             self.interrupted = f"{interrupt.name(signum)} at t = {ts.getTime():.6g} s"
         elif len(folded):
@@ -139,7 +156,7 @@ class StepGuard:
             self.reason = f"max_wall {self.max_wall:g} s exceeded at t = {ts.getTime():.6g} s"
         else:
             return
-        ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)
+        ts.setConvergedReason(PETSc.TS.ConvergedReason.CONVERGED_USER)  # type: ignore[arg-type]
 
 
 # Defaults under the case's ``petsc:`` mapping and the command line, chosen by
@@ -172,7 +189,7 @@ BDF_DEFAULTS = {
 }
 
 
-def push_options(case: Case) -> dict[str, str]:
+def push_options(case: Case) -> dict[str, str | None]:
     """Put the case's ``petsc:`` mapping and our defaults under the command line's options.
 
     Returns the database as it was, for :func:`restore_options` after the
@@ -194,7 +211,7 @@ def push_options(case: Case) -> dict[str, str]:
     return before
 
 
-def restore_options(before: dict[str, str]) -> None:
+def restore_options(before: dict[str, str | None]) -> None:
     """Drop every option added since ``before``: one case's options never reach the next."""
     opts = PETSc.Options()
     for name in set(opts.getAll()) - set(before):
@@ -204,15 +221,15 @@ def restore_options(before: dict[str, str]) -> None:
 def create_ts(case: Case, prob: ChainProblem) -> PETSc.TS:
     """The TS with the case's settings; the options database (``petsc:``, command line) wins."""
     ts = PETSc.TS().create(comm=PETSc.COMM_SELF)
-    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)
-    ts.setEquationType(PETSc.TS.EquationType.IMPLICIT)
+    ts.setProblemType(PETSc.TS.ProblemType.NONLINEAR)  # type: ignore[arg-type]
+    ts.setEquationType(PETSc.TS.EquationType.IMPLICIT)  # type: ignore[arg-type]
     ts.setIFunction(prob.ifunction, PETSc.Vec().createSeq(prob.size, comm=PETSc.COMM_SELF))
     J = prob.create_matrix()
     ts.setIJacobian(prob.ijacobian, J, J)
     ts.setTime(0.0)
     ts.setMaxTime(case.t_end)
     ts.setTimeStep(1e-6)
-    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)
+    ts.setExactFinalTime(PETSc.TS.ExactFinalTime.MATCHSTEP)  # type: ignore[arg-type]
     ts.setMaxSNESFailures(-1)
     ts.setErrorIfStepFails(False)
     ts.setType(case.ts_type)
@@ -235,8 +252,9 @@ def _set_tolerances(ts: PETSc.TS, case: Case, size: int) -> None:
         ts.setTolerances(rtol=case.rtol, atol=atol)
         return
     vec = PETSc.Vec().createSeq(size, comm=PETSc.COMM_SELF)
-    vec.setArray(np.where(state.is_velocity(size), v_atol, atol))
-    ts.setTolerances(rtol=case.rtol, atol=vec)
+    vec.setArray(np.where(state.is_velocity(size), v_atol, atol))  # type: ignore[arg-type]
+    # a Vec atol is TSSetVTolerances: petsc4py takes one, its stub only a float
+    ts.setTolerances(rtol=case.rtol, atol=vec)  # type: ignore[arg-type]
 
 
 def integrate(case: Case, X0: np.ndarray) -> Trajectory:
@@ -270,10 +288,11 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     ts.setEventTolerances(vtol=list(events.tolerances))
     ts.setFromOptions()
 
-    U = PETSc.Vec().createWithArray(chain.pack(X0, np.zeros_like(X0)), comm=PETSc.COMM_SELF)
+    U = PETSc.Vec().createWithArray(chain.pack(X0, np.zeros_like(X0)), comm=PETSc.COMM_SELF)  # type: ignore[arg-type]
     ts.solve(U)
     status, reason = _outcome(ts, wall)
-    solver = {
+    code = code_of(ts)
+    solver: dict[str, float | int | str] = {
         "ts_type": ts.getType(),
         "steps": ts.getStepNumber(),
         "rejected_steps": ts.getStepRejections(),
@@ -282,7 +301,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         "ksp_iterations": ts.getKSPIterations(),
         "function_evals": prob.n_function,
         "jacobian_evals": prob.n_jacobian,
-        "converged_reason": TS_REASONS.get(ts.getConvergedReason(), str(ts.getConvergedReason())),
+        "converged_reason": TS_REASONS.get(code, str(code)),
         "t_reached": ts.getTime(),
         "wall_time": time.perf_counter() - wall.start,
     }
@@ -313,11 +332,11 @@ def _outcome(ts: PETSc.TS, wall: StepGuard) -> tuple[str, str]:
         return "interrupted", f"interrupted ({wall.interrupted})"
     if wall.reason:
         return "failed", wall.reason
-    code = ts.getConvergedReason()
+    code = code_of(ts)
     t = ts.getTime()
     if code < 0:
         reason = f"TS {TS_REASONS.get(code, code)} at t = {t:.6g} s"
-        snes_code = ts.getSNES().getConvergedReason()
+        snes_code = code_of(ts.getSNES())
         if snes_code < 0:
             reason += f" (last SNES {SNES_REASONS.get(snes_code, snes_code)})"
         return "failed", reason

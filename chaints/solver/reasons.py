@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 from petsc4py import PETSc
 
 
@@ -11,3 +13,9 @@ def _names(enum: type) -> dict[int, str]:
 
 TS_REASONS = _names(PETSc.TS.ConvergedReason)
 SNES_REASONS = _names(PETSc.SNES.ConvergedReason)
+
+
+def code_of(solver: PETSc.TS | PETSc.SNES | PETSc.TAO) -> int:
+    """The code of ``solver``'s converged reason, a key of the tables above."""
+    # petsc4py returns the int; its stubs type it as the class of the named codes
+    return cast(int, solver.getConvergedReason())

@@ -40,7 +40,7 @@ from __future__ import annotations
 import getpass
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, get_args
@@ -178,7 +178,7 @@ def _summary_dataset(
     (by case index) of the cases whose file is damaged."""
     dims, shape, cases = study.dims, study.shape, study.cases
 
-    def grid(fill, dtype):
+    def grid(fill: object, dtype: type) -> np.ndarray:
         return np.full(shape, fill, dtype=dtype)
 
     data: dict[str, np.ndarray] = {k: grid(np.nan, float) for k in (*METRICS, *SOLVER_STATS)}
@@ -302,7 +302,7 @@ def metadata(study: Study) -> dict[str, str]:
     return {**defaults, **study.metadata}
 
 
-def _versions(summaries) -> dict[str, str]:
+def _versions(summaries: Iterable[Mapping[str, Any] | None]) -> dict[str, str]:
     """Each of :data:`VERSION_KEYS` over the cases ("; "-joined when they differ)."""
     seen: dict[str, set[str]] = {k: set() for k in VERSION_KEYS}
     for s in summaries:

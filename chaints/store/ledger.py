@@ -125,7 +125,8 @@ class LedgerWriter:
         path = self.folder / f"{self._prefix}-{self._seq:05d}.npz"
         self._seq += 1
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
+            # numpy's default, named: the stub would otherwise match **arrays against it
+            np.savez(fh, allow_pickle=True, **arrays)
         return path
 
 

@@ -40,7 +40,7 @@ def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
     done_seconds = 0.0
     samples: list[tuple[float, float]] = []
     remaining = []
-    failures = []
+    failures: list[dict[str, str]] = []
     for sc in study.cases:
         s = results.summary(sc)
         if s is None:
