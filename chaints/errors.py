@@ -8,9 +8,18 @@ stopped by a signal raises :class:`Interrupted`: exit status 128 + the signal
 
 from __future__ import annotations
 
-#: exit status of every ``chaints`` command: done, a simulation failed, bad input, and
-#: (a sweep) stopped with cases left for a rerun
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
+# The exit status of every ``chaints`` command; the docs' table of exit codes is made from
+# these comments (docs/_ext/chaints_tables.py), with the signals' 128 + signum after them.
+#: done: the case or every case of the sweep ran ok, the fit converged
+EXIT_OK = 0
+#: a simulation failed (the reason is printed and kept in its file; a sweep still writes its
+#: dataset), the disk refused a result, or the fit stopped without converging
+EXIT_FAILED = 1
+#: bad input: one line names the key, the value and what is allowed (case, study, fit or plot
+#: input, PETSc options, an output folder that cannot be written); nothing ran
+EXIT_INPUT = 2
+#: ``chaints sweep``: cases deferred to a rerun (the batch job's time was up); none failed
+EXIT_INCOMPLETE = 3
 
 
 class InputError(ValueError):

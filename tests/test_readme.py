@@ -14,8 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.petsc
 def test_python_api_example_runs(tmp_path):
     readme = (ROOT / "README.md").read_text()
-    section = readme[readme.index("### From Python") :]
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    # the markers that docs/studies.md includes the example by, so the docs show it too
+    marked = re.search(r"<!-- python-example -->\n(.*?)<!-- /python-example -->", readme, re.S)
+    code = re.fullmatch(r"```python\n(.*?)```\n", marked.group(1), re.S).group(1)
     (tmp_path / "studies").mkdir()
     for study in (ROOT / "studies").glob("*.yaml"):
         shutil.copy(study, tmp_path / "studies")

@@ -3,7 +3,7 @@
 For residuals r(p) with Jacobian J at the optimum, the linearised covariance
 is s^2 (J^T J)^-1. With residuals already divided by the known position
 noise (``absolute``), s^2 = 1; otherwise the noise is estimated from the fit
-itself, s^2 = |r|^2 / (m - k) for m residuals and k parameters (as
+itself, ``s^2 = |r|^2 / (m - k)`` for m residuals and k parameters (as
 ``scipy.optimize.curve_fit`` does with ``absolute_sigma=False``).
 """
 
@@ -39,5 +39,5 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 
 
 def reduced_chi2(residual: np.ndarray, k: int) -> float:
-    """|r|^2 / (m - k): about 1 when the residuals are in units of the true noise."""
+    """``|r|^2 / (m - k)``: about 1 when the residuals are in units of the true noise."""
     return float(residual @ residual) / max(len(residual) - k, 1)

@@ -34,12 +34,25 @@ THRESHOLD = 3e-3
 #: a strand needs this many nodes to have a shape
 MIN_NODES = 4
 
+#: the metrics :func:`measure` gives
 NAMES = ("t_buckling", "buckling_position", "buckling_amplitude", "buckling_wavelength")
 
 
 def strand_deviation(x: np.ndarray) -> tuple[int, np.ndarray] | None:
-    """First node of the falling strand of one frame (NE+1, 2) and its nodes' signed
-    distances (m) from the chord; None when the fold has reached the tip."""
+    """The falling strand of one frame and its nodes' signed distances from its chord.
+
+    Parameters
+    ----------
+    x
+        Node positions of one frame, (NE+1, 2), m.
+
+    Returns
+    -------
+    tuple of (int, numpy.ndarray) or None
+        The strand's first node and the signed distances (m) of its nodes, first to tip,
+        from the chord; None when the fold has reached the tip (fewer than
+        :data:`MIN_NODES` nodes left).
+    """
     bottom = int(np.argmin(x[:, 1]))
     if x.shape[0] - bottom < MIN_NODES:
         return None
@@ -58,13 +71,40 @@ def strand_deviation(x: np.ndarray) -> tuple[int, np.ndarray] | None:
 
 
 def bow(x: np.ndarray) -> float:
-    """Largest distance (m) of the falling strand of one frame from its chord; NaN if none."""
+    """The bow of one frame: the falling strand's largest distance from its chord.
+
+    Parameters
+    ----------
+    x
+        Node positions of one frame, (NE+1, 2), m.
+
+    Returns
+    -------
+    float
+        The bow (m); NaN when there is no falling strand (:func:`strand_deviation`).
+    """
     r = strand_deviation(x)
     return math.nan if r is None else float(np.max(np.abs(r[1])))
 
 
 def measure(time: np.ndarray, X: np.ndarray, t_stop: float) -> dict[str, float]:
-    """The four buckling metrics (module docstring) over the frames before ``t_stop``."""
+    """The four buckling metrics (the module's docstring) over the frames before ``t_stop``.
+
+    Parameters
+    ----------
+    time
+        Frame times, (F,), s.
+    X
+        Node positions at the frames, (F, NE+1, 2), m.
+    t_stop
+        The whip's start: frames from it on are not looked at (all frames when NaN).
+
+    Returns
+    -------
+    dict of str to float
+        ``t_buckling`` (s), ``buckling_position``, ``buckling_amplitude`` and
+        ``buckling_wavelength`` (m); all NaN when the bow never grows by :data:`THRESHOLD`.
+    """
     nan = dict.fromkeys(NAMES, math.nan)
     frames = np.flatnonzero(time < t_stop) if not math.isnan(t_stop) else np.arange(time.size)
     if frames.size < 2:

@@ -37,11 +37,25 @@ import numpy as np
     P_STIFF,
     P_OMREF,
 ) = range(15)
+#: the length of the parameter vector
 N_PARAMS = 15
 
 
 def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
-    """Parameter vector of the kernels from a mapping of the model's keys (docs/model.md)."""
+    """Parameter vector of the kernels from a mapping of the model's keys (docs/model.md).
+
+    Parameters
+    ----------
+    params
+        The model's keys, per element as the kernels use them (``Case.model_params()``);
+        ``omega_ref`` defaults to 1 rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        (:data:`N_PARAMS`,), float64, in the slots ``P_*``: the rest length
+        l0 = length / n_elements first.
+    """
     p = np.zeros(N_PARAMS)
     p[P_L0] = params["length"] / params["n_elements"]
     p[P_KSO] = params["k_c"]
@@ -62,7 +76,20 @@ def pack(params: Mapping[str, float | str | int]) -> np.ndarray:
 
 
 def lumped_masses(mass: float, ne: int) -> np.ndarray:
-    """Nodal masses: M/NE inside, M/(2 NE) at both ends (docs/model.md, "Unknowns")."""
+    """Nodal masses: M/NE inside, M/(2 NE) at both ends (docs/model.md, "Unknowns").
+
+    Parameters
+    ----------
+    mass
+        The chain's mass M, kg.
+    ne
+        The number of elements NE.
+
+    Returns
+    -------
+    numpy.ndarray
+        (NE+1,), kg; they sum to M.
+    """
     m = np.full(ne + 1, mass / ne)
     m[0] = m[-1] = mass / (2 * ne)
     return m
@@ -168,7 +195,15 @@ def _bend(X, V, i):
 
 @numba.njit(cache=True, error_model="numpy")
 def bend_angles(X, out):
-    """Turn theta_i (eq. 9) of the interior nodes i = 1..NE-1 into ``out`` (NE-1,)."""
+    """Turn theta_i (eq. 9) of the interior nodes i = 1..NE-1 into ``out``.
+
+    Parameters
+    ----------
+    X
+        Node positions, (NE+1, 2), m.
+    out
+        (NE-1,), filled in place with the signed angles (rad) in (-pi, pi).
+    """
     for i in range(1, X.shape[0] - 1):
         out[i - 1] = _bend(X, X, i)[0]
 
@@ -179,7 +214,17 @@ def bend_angles(X, out):
 
 @numba.njit(cache=True, error_model="numpy")
 def internal_forces(X, V, p, f):
-    """Axial (eqs. 10-16) and bending (eqs. 17-22) nodal forces into ``f`` (overwritten)."""
+    """Axial (eqs. 10-16) and bending (eqs. 17-22) nodal forces into ``f`` (overwritten).
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+    f
+        (NE+1, 2), overwritten with the forces, N.
+    """
     ne = X.shape[0] - 1
     f[:] = 0.0
     for e in range(ne):
@@ -205,7 +250,19 @@ def internal_forces(X, V, p, f):
 
 @numba.njit(cache=True, error_model="numpy")
 def total_forces(X, V, p, m, f):
-    """All nodal forces f(x, v) of eq. 3: internal, gravity, quadratic air drag (eq. 5)."""
+    """All nodal forces f(x, v) of eq. 3: internal, gravity, quadratic air drag (eq. 5).
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+    m
+        The lumped masses (:func:`lumped_masses`), kg.
+    f
+        (NE+1, 2), overwritten with the forces, N.
+    """
     internal_forces(X, V, p, f)
     g, cair = p[P_G], p[P_CAIR]
     for i in range(X.shape[0]):
@@ -226,6 +283,16 @@ def block_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
     Order: 4 blocks per element (aa, ab, ba, bb), 9 per interior node for
     bending (rows i-1..i+1 by columns i-1..i+1), 1 per node for air drag.
     Blocks repeat; assembly sums them.
+
+    Parameters
+    ----------
+    ne
+        The number of elements NE.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Row nodes and column nodes, (:func:`n_blocks`,) each.
     """
     e = np.arange(ne)
     el_r = np.stack([e, e, e + 1, e + 1], axis=1).ravel()
@@ -250,7 +317,17 @@ def _put(B, k, a00, a01, a10, a11):
 def force_jacobian(X, V, p, Kx, Kv):
     """Blocks df_j/dx_k into ``Kx`` and df_j/dv_k into ``Kv`` in :func:`block_pattern` order.
 
-    Exact derivatives of :func:`total_forces` (gravity is constant).
+    Exact derivatives of :func:`total_forces` (gravity is constant), with the Hessian of
+    theta for the bending terms.
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+    Kx, Kv
+        (:func:`n_blocks`, 2, 2), overwritten with the blocks.
     """
     ne = X.shape[0] - 1
     kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
@@ -360,7 +437,18 @@ def force_jacobian(X, V, p, Kx, Kv):
 
 
 def n_blocks(ne: int) -> int:
-    """Length of the block list of :func:`force_jacobian`."""
+    """Length of the block list of :func:`force_jacobian`.
+
+    Parameters
+    ----------
+    ne
+        The number of elements NE.
+
+    Returns
+    -------
+    int
+        4 NE + 9 (NE - 1) + NE + 1.
+    """
     return 4 * ne + 9 * (ne - 1) + ne + 1
 
 
@@ -370,7 +458,20 @@ def n_blocks(ne: int) -> int:
 
 @numba.njit(cache=True, error_model="numpy")
 def dissipation_power(X, V, p):
-    """Power dissipated by the dashpots (eqs. 12, 19) and air drag: >= 0."""
+    """Power dissipated by the dashpots (eqs. 12, 19) and air drag: >= 0.
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+
+    Returns
+    -------
+    float
+        The power, W.
+    """
     ne = X.shape[0] - 1
     kd, vref, nexp, eps = p[P_KD], p[P_VREF], p[P_N], p[P_EPS]
     cd, omref, cair = p[P_CD], p[P_OMREF], p[P_CAIR]
@@ -461,6 +562,18 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
     zero at the taut length l0, as without gap; just below l0 the smooth
     indicator still pulls the element taut, so the slack range is not flat
     and U there is positive (1.9e-3 J per element at l0 - gap/2 with Table 2's values).
+
+    Parameters
+    ----------
+    lengths
+        Element lengths, m, any shape.
+    p
+        The packed parameters (:func:`pack`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The energies (J), of the shape of ``lengths``.
     """
     l = np.ascontiguousarray(lengths, dtype=float)
     out = np.empty(l.size)
@@ -469,7 +582,22 @@ def axial_energy(lengths: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def energies(X: np.ndarray, V: np.ndarray, p: np.ndarray, m: np.ndarray) -> dict[str, np.ndarray]:
-    """Kinetic, gravity, axial and bending energy of frames ``X``, ``V`` (..., NE+1, 2)."""
+    """Kinetic, gravity, axial and bending energy of frames ``X``, ``V``.
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (..., NE+1, 2): one frame or many.
+    p
+        The packed parameters (:func:`pack`).
+    m
+        The lumped masses, kg.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``kinetic``, ``gravity``, ``axial`` and ``bending`` (J), of shape (...).
+    """
     d = np.diff(X, axis=-2)
     lengths = np.linalg.norm(d, axis=-1)
     a, b = d[..., :-1, :], d[..., 1:, :]
@@ -492,8 +620,20 @@ def _tensions(X, V, p, out):
 
 
 def element_tension(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Axial force N = N_c(l) + k_d S_n(ldot / v_ref) of every element (eqs. 10-16), tension
-    positive; frames (..., NE+1, 2) in, (..., NE) out."""
+    """Axial force N = N_c(l) + k_d S_n(ldot / v_ref) of every element (eqs. 10-16).
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (..., NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., NE), N, tension positive.
+    """
     X = np.asarray(X, dtype=float)
     flat_x = np.ascontiguousarray(X.reshape(-1, X.shape[-2], 2))
     flat_v = np.ascontiguousarray(np.asarray(V, dtype=float).reshape(flat_x.shape))
@@ -503,7 +643,20 @@ def element_tension(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def support_force(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Force F_O the chain exerts on node O (element 0 and node 1's moment), frames (..., 2)."""
+    """Force F_O the chain exerts on node O (element 0 and node 1's moment).
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (..., NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 2), N; its vertical part is negative (the chain pulls O down).
+    """
     X = np.asarray(X, dtype=float)
     V = np.asarray(V, dtype=float)
     flat_x = X.reshape(-1, X.shape[-2], 2)
@@ -517,7 +670,22 @@ def support_force(X: np.ndarray, V: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True, error_model="numpy")
 def support_force_frame(X, V, p, f3):
-    """F_O of one state: only element 0 and node 1's moment act on node 0 (three nodes)."""
+    """F_O of one state: only element 0 and node 1's moment act on node 0 (three nodes).
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+    f3
+        (3, 2) scratch.
+
+    Returns
+    -------
+    tuple of float
+        (F_Ox, F_Oy), N.
+    """
     internal_forces(X[:3], V[:3], p, f3)
     return f3[0, 0], f3[0, 1]
 
@@ -525,7 +693,24 @@ def support_force_frame(X, V, p, f3):
 @numba.njit(cache=True, error_model="numpy")
 def tip_acceleration(X, V, p, m, f3):
     """Acceleration of the tip P from its forces (eq. 2): element NE-1, node NE-1's moment,
-    gravity and drag, so the last three nodes suffice."""
+    gravity and drag, so the last three nodes suffice.
+
+    Parameters
+    ----------
+    X, V
+        Node positions (m) and velocities (m/s), (NE+1, 2).
+    p
+        The packed parameters (:func:`pack`).
+    m
+        The lumped masses, kg.
+    f3
+        (3, 2) scratch.
+
+    Returns
+    -------
+    tuple of float
+        (ax, ay), m/s².
+    """
     n = X.shape[0]
     internal_forces(X[n - 3 :], V[n - 3 :], p, f3)
     vx, vy = V[n - 1, 0], V[n - 1, 1]

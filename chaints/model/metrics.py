@@ -1,4 +1,4 @@
-"""Phase metrics of a finished run (paper section 4; docs/model.md, "Phases and metrics").
+"""Phase metrics of a finished run (paper section 4; docs/model.md, "Phases and what to measure").
 
 Their names and units (:data:`chaints.schema.quantities.METRICS`) are used by every
 output: the case file's ``/metrics``, the sweep dataset's variables and the
@@ -18,7 +18,13 @@ from .trajectory import Trajectory
 
 
 def undefined() -> dict[str, float]:
-    """Every metric NaN: the record of a case that produced no trajectory."""
+    """Every metric NaN: the record of a case that produced no trajectory.
+
+    Returns
+    -------
+    dict of str to float
+        Each name of :data:`chaints.schema.quantities.METRICS` -> NaN.
+    """
     return {k: math.nan for k in METRICS}
 
 
@@ -29,18 +35,45 @@ def _energies(case: Case, X: np.ndarray, V: np.ndarray) -> dict[str, np.ndarray]
 
 
 def frame_energies(case: Case, traj: Trajectory) -> dict[str, np.ndarray]:
-    """Kinetic, gravity, axial, bending energy and dissipated work at the frames."""
+    """Kinetic, gravity, axial, bending energy and dissipated work at the frames.
+
+    Parameters
+    ----------
+    case
+        The case that ran.
+    traj
+        What its release produced.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``kinetic``, ``gravity``, ``axial``, ``bending`` and ``dissipated``, (F,) each, J:
+        the case file's ``/energy``.
+    """
     out = _energies(case, traj.position, traj.velocity)
     out["dissipated"] = traj.dissipated
     return out
 
 
 def potential(e: dict[str, np.ndarray]) -> np.ndarray:
+    """Gravitational plus axial plus bending energy, from :func:`frame_energies`' output."""
     return e["gravity"] + e["axial"] + e["bending"]
 
 
 def wave_front(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """The transverse wave's front from t_whip_start on (:func:`chaints.model.wave.front`)."""
+    """The transverse wave's front from t_whip_start on (:func:`chaints.model.wave.front`).
+
+    Parameters
+    ----------
+    traj
+        What the release produced, with its whip window in ``phases``.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The front's arc length from the tip (m; the case file's ``/wave/front``) and its
+        element's index, (F,) each.
+    """
     ph = traj.phases
     return wave.front(traj.time, traj.position, traj.velocity, ph["t_whip_start"], ph["t_whip_end"])
 
@@ -61,7 +94,19 @@ def _wave_speeds(
 
 
 def notes(traj: Trajectory) -> list[str]:
-    """What a run did not reach, for the case file: each phase the metrics leave NaN."""
+    """What a run did not reach, for the case file: each phase the metrics leave NaN.
+
+    Parameters
+    ----------
+    traj
+        What the release produced.
+
+    Returns
+    -------
+    list of str
+        One line per phase not reached (``/metrics``'s attribute ``notes``); empty when
+        the run reached them all, or produced no frames.
+    """
     if traj.time.size == 0:
         return []
     end = f"by t = {traj.solver.get('t_reached', traj.time[-1]):.6g} s"
@@ -83,10 +128,23 @@ def compute(
     energy: dict[str, np.ndarray],
     front: tuple[np.ndarray, np.ndarray],
 ) -> dict[str, float]:
-    """All :data:`METRICS` of one run; NaN where the run did not reach the phase.
+    """All :data:`chaints.schema.quantities.METRICS` of one run (docs/metrics.md).
 
-    ``energy`` is :func:`frame_energies`, ``front`` :func:`wave_front` of ``traj``
-    (the case file stores both too).
+    Parameters
+    ----------
+    case
+        The case that ran.
+    traj
+        What its release produced.
+    energy
+        :func:`frame_energies` of ``traj`` (the case file stores it too).
+    front
+        :func:`wave_front` of ``traj`` (likewise).
+
+    Returns
+    -------
+    dict of str to float
+        Every metric, NaN where the run did not reach its phase.
     """
     nan = math.nan
     t = traj.time

@@ -20,7 +20,15 @@ from . import kernels
 
 @numba.njit(cache=True, error_model="numpy")
 def unpack(u, X, V):
-    """Positions and velocities of nodes 1..NE from ``u`` into ``X``, ``V`` (NE+1, 2)."""
+    """Positions and velocities of nodes 1..NE from ``u`` into ``X``, ``V``.
+
+    Parameters
+    ----------
+    u
+        The state vector, (4 NE,), node-interleaved.
+    X, V
+        (NE+1, 2) arrays, filled in place from row 1 on (row 0 is O's, left as it is).
+    """
     for i in range(X.shape[0] - 1):
         X[i + 1, 0], X[i + 1, 1] = u[4 * i], u[4 * i + 1]
         V[i + 1, 0], V[i + 1, 1] = u[4 * i + 2], u[4 * i + 3]
@@ -28,7 +36,19 @@ def unpack(u, X, V):
 
 @numba.njit(cache=True, error_model="numpy")
 def residual(u, udot, p, m, X, V, f, F):
-    """F = [xdot - v ; m vdot - f(x, v)] (eqs. 6-7), node-interleaved."""
+    """The TS residual F = [xdot - v ; m vdot - f(x, v)] (eqs. 6-7), node-interleaved.
+
+    Parameters
+    ----------
+    u, udot
+        The state and its time derivative, (4 NE,).
+    p, m
+        The packed parameters (:func:`chaints.model.kernels.pack`) and the lumped masses.
+    X, V, f
+        (NE+1, 2) scratch arrays: nodes, velocities and forces.
+    F
+        (4 NE,) output, filled in place.
+    """
     unpack(u, X, V)
     kernels.total_forces(X, V, p, m, f)
     for i in range(X.shape[0] - 1):
@@ -41,7 +61,21 @@ def residual(u, udot, p, m, X, V, f, F):
 def jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
     """Values of dF/du + shift dF/dudot in :func:`coo_pattern` order.
 
-    ``Kx`` and ``Kv`` are views into the head of ``coo`` (the force blocks).
+    Parameters
+    ----------
+    u
+        The state, (4 NE,).
+    shift
+        TS's shift (the derivative of udot with respect to u).
+    p, m
+        The packed parameters and the lumped masses.
+    X, V
+        (NE+1, 2) scratch arrays.
+    Kx, Kv
+        Views into the head of ``coo``, (blocks, 2, 2) each: the force blocks df/dx and
+        df/dv (:func:`chaints.model.kernels.force_jacobian`), negated in place.
+    coo
+        The values, filled in place.
     """
     unpack(u, X, V)
     kernels.force_jacobian(X, V, p, Kx, Kv)
@@ -56,7 +90,18 @@ def jacobian_values(u, shift, p, m, X, V, Kx, Kv, coo):
 
 
 def is_velocity(size: int) -> np.ndarray:
-    """Which of the ``size`` unknowns are velocities (``vx``, ``vy`` of each node)."""
+    """Which of the ``size`` unknowns are velocities (``vx``, ``vy`` of each node).
+
+    Parameters
+    ----------
+    size
+        The length of the state vector, 4 NE.
+
+    Returns
+    -------
+    numpy.ndarray
+        Booleans, (size,).
+    """
     return np.arange(size) % 4 >= 2
 
 
@@ -65,6 +110,16 @@ def coo_pattern(ne: int) -> tuple[np.ndarray, np.ndarray]:
 
     Order: the -df/dx blocks, the -df/dv blocks (:func:`chaints.model.kernels.block_pattern`),
     then diag(shift) and -I in the x rows and shift m in the v rows.
+
+    Parameters
+    ----------
+    ne
+        The number of elements NE.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Row and column indices, as :func:`jacobian_values` fills the values.
     """
     br, bc = kernels.block_pattern(ne)
     keep = ((br > 0) & (bc > 0))[:, None]
@@ -106,7 +161,24 @@ def _bend_angles(u, X, V, out):
 
 
 class ChainState:
-    """The chain of one case seen through its state vector: parameters, masses, scratch nodes."""
+    """The chain of one case seen through its state vector: parameters, masses, scratch nodes.
+
+    Parameters
+    ----------
+    case
+        The case; its per-element values (``Case.model_params()``) are packed.
+
+    Attributes
+    ----------
+    ne : int
+        The number of elements NE.
+    p : numpy.ndarray
+        The packed parameters (:func:`chaints.model.kernels.pack`).
+    m : numpy.ndarray
+        The lumped masses, (NE+1,).
+    X, V : numpy.ndarray
+        Scratch nodes and velocities, (NE+1, 2), overwritten by every call that unpacks.
+    """
 
     def __init__(self, case: Case) -> None:
         self.ne = ne = case.n_elements
@@ -119,22 +191,56 @@ class ChainState:
 
     @property
     def size(self) -> int:
+        """The length of the state vector, 4 NE."""
         return 4 * self.ne
 
     def pack(self, X: np.ndarray, V: np.ndarray) -> np.ndarray:
-        """The state vector of nodes ``X``, ``V`` (NE+1, 2); node 0's values are dropped."""
+        """The state vector of nodes ``X``, ``V`` (NE+1, 2); node 0's values are dropped.
+
+        Parameters
+        ----------
+        X, V
+            Node positions (m) and velocities (m/s), (NE+1, 2).
+
+        Returns
+        -------
+        numpy.ndarray
+            The state, (4 NE,), node-interleaved.
+        """
         y = np.empty((self.ne, 4))
         y[:, :2] = X[1:]
         y[:, 2:] = V[1:]
         return y.ravel()
 
     def nodes(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(X, V) of ``u``, in scratch arrays overwritten by the next call: copy to keep."""
+        """(X, V) of ``u``, in scratch arrays overwritten by the next call: copy to keep.
+
+        Parameters
+        ----------
+        u
+            A state, (4 NE,).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            :attr:`X` and :attr:`V`, (NE+1, 2) each, O at the origin.
+        """
         unpack(u, self.X, self.V)
         return self.X, self.V
 
     def frames(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Node positions and velocities (F, NE+1, 2) of states ``U`` (F, 4 NE); O at the origin."""
+        """Node positions and velocities of many states, O at the origin.
+
+        Parameters
+        ----------
+        U
+            States, (F, 4 NE).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Positions (m) and velocities (m/s), (F, NE+1, 2) each, new arrays.
+        """
         Uf = np.asarray(U).reshape(-1, self.ne, 4)
         X = np.zeros((Uf.shape[0], self.ne + 1, 2))
         V = np.zeros_like(X)
@@ -143,20 +249,65 @@ class ChainState:
         return X, V
 
     def tip_acceleration(self, X: np.ndarray, V: np.ndarray) -> tuple[float, float]:
-        """Acceleration of the tip P from the model forces (eq. 2)."""
+        """Acceleration of the tip P from the model forces (eq. 2).
+
+        Parameters
+        ----------
+        X, V
+            Node positions (m) and velocities (m/s), (NE+1, 2).
+
+        Returns
+        -------
+        tuple of float
+            (ax, ay), m/s².
+        """
         return kernels.tip_acceleration(X, V, self.p, self.m, self._f3)
 
     def observe(self, u: np.ndarray) -> tuple[float, float, float, float, float]:
-        """|a_tip|, |v_tip|, |F_O|, |F_Ox| and |F_Oy| of the state ``u``."""
+        """The magnitudes the recorder tracks the peaks of, in the state ``u``.
+
+        Parameters
+        ----------
+        u
+            A state, (4 NE,).
+
+        Returns
+        -------
+        tuple of float
+            ``|a_tip|`` (m/s²), ``|v_tip|`` (m/s), ``|F_O|``, ``|F_Ox|`` and ``|F_Oy|``
+            (N).
+        """
         return _observe(u, self.p, self.m, self.X, self.V, self._f3)
 
     def bend_angles(self, u: np.ndarray) -> np.ndarray:
-        """Turn theta (eq. 9) of each interior node in ``u``, in scratch overwritten next call."""
+        """Turn theta (eq. 9) of each interior node in ``u``, in scratch overwritten next call.
+
+        Parameters
+        ----------
+        u
+            A state, (4 NE,).
+
+        Returns
+        -------
+        numpy.ndarray
+            theta (rad) of nodes 1 ... NE-1, (NE-1,).
+        """
         _bend_angles(u, self.X, self.V, self._theta)
         return self._theta
 
     def power(self, u: np.ndarray) -> float:
-        """Power dissipated by the dashpots and drag in the state ``u`` (eqs. 12, 19)."""
+        """Power dissipated by the dashpots and drag in the state ``u`` (eqs. 12, 19).
+
+        Parameters
+        ----------
+        u
+            A state, (4 NE,).
+
+        Returns
+        -------
+        float
+            The power, W (never negative).
+        """
         return _power(u, self.p, self.X, self.V)
 
 

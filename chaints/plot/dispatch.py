@@ -1,21 +1,21 @@
 """Figure kinds and the one entry point, :func:`make`, behind ``chaints plot``.
 
-========== ====================== ======================================
-kind       inputs                 figure
-========== ====================== ======================================
-sequence   one case file          unfolding sequence (paper Figs. 8, 9, 15)
-kinematics case files             tip kinematics (Figs. 10-13)
-freefall   case files or dataset  fall against free fall (Fig. 16)
-support    case files             support force |F_O|/(Mg), components
-energy     one case file          energy ledger, stacked, dissipated work
-phases     one case file          tip height and speed, phases, every event
-wave       one case file          wave space-time map, front; the buckle
-map        one sweep dataset      a metric over two swept keys
-convergence one sweep dataset     a metric against n_elements
-animate    one case file          GIF (or MP4 with ffmpeg) + poster PNG
-fit        a fit's folder or its  the fit against the film, residuals,
-           fit.nc                 the cost of every run
-========== ====================== ======================================
+=========== ====================== ======================================
+kind        inputs                 figure
+=========== ====================== ======================================
+sequence    one case file          unfolding sequence (paper Figs. 8, 9, 15)
+kinematics  case files             tip kinematics (Figs. 10-13)
+freefall    case files or dataset  fall against free fall (Fig. 16)
+support     case files             support force ``|F_O|/(Mg)``, components
+energy      one case file          energy ledger, stacked, dissipated work
+phases      one case file          tip height and speed, phases, every event
+wave        one case file          wave space-time map, front; the buckle
+map         one sweep dataset      a metric over two swept keys
+convergence one sweep dataset      a metric against n_elements
+animate     one case file          GIF (or MP4 with ffmpeg) + poster PNG
+fit         a fit's folder or its  the fit against the film, residuals,
+            fit.nc                 the cost of every run
+=========== ====================== ======================================
 
 The default output is ``<first input stem>_<kind><suffix>`` next to the first
 input; a folder given to ``fit`` (the output folder of ``chaints fit``) gets
@@ -32,8 +32,8 @@ from typing import Any
 from ..errors import InputError
 from . import io
 
-# kind -> (module, what the inputs must be: 'case', 'cases', 'dataset', 'any' or 'fit' (one
-# fit's output folder or its report), default suffix)
+#: kind -> (module, what the inputs must be: 'case', 'cases', 'dataset', 'any' or 'fit' (one
+#: fit's output folder or its report), default suffix)
 KINDS: dict[str, tuple[str, str, str]] = {
     "sequence": ("sequence", "case", ".png"),
     "kinematics": ("kinematics", "cases", ".png"),
@@ -50,8 +50,21 @@ KINDS: dict[str, tuple[str, str, str]] = {
 
 
 def default_output(kind: str, inputs: Sequence[str | Path]) -> Path:
-    """``<first input stem>_<kind><suffix>`` next to the first input; for a folder
-    (``fit``'s input) ``<folder>/<kind><suffix>`` inside it."""
+    """Where ``chaints plot`` writes without ``-o``.
+
+    Parameters
+    ----------
+    kind
+        A key of :data:`KINDS`.
+    inputs
+        The figure's inputs.
+
+    Returns
+    -------
+    pathlib.Path
+        ``<first input stem>_<kind><suffix>`` next to the first input; for a folder
+        (``fit``'s input) ``<folder>/<kind><suffix>`` inside it.
+    """
     first = Path(inputs[0])
     if KINDS[kind][1] == "fit" and first.is_dir():
         return first / f"{kind}{KINDS[kind][2]}"
@@ -67,8 +80,35 @@ def make(
 ) -> list[Path]:
     """Make the figure ``kind`` from ``inputs``; returns the files written.
 
-    Options are keyword arguments of the kind's functions (see each module);
-    unknown options are ignored. Bad inputs raise :class:`InputError`.
+    Parameters
+    ----------
+    kind
+        A key of :data:`KINDS`: ``sequence``, ``kinematics``, ``freefall``, ``support``,
+        ``energy``, ``phases``, ``wave``, ``map``, ``convergence``, ``animate`` or ``fit``.
+    inputs
+        Case files (``.h5``), one sweep dataset (``.nc``) or, for ``fit``, one fit's output
+        folder or its ``fit.nc``, as the kind takes them (the table above).
+    output
+        The figure's file; default :func:`default_output`. Its suffix picks the format.
+    labels
+        One legend label per input (default: the case keys that differ between them,
+        :func:`chaints.plot.io.case_labels`); for ``fit``, the figure's title.
+    **options
+        Keyword arguments of the kind's functions (see each module: ``times_ms``,
+        ``zoom_ms``, ``metric``, ``x``, ``y``, ``select``, ...); None and unknown ones are
+        ignored.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written (``animate`` writes a poster PNG too).
+
+    Raises
+    ------
+    chaints.errors.InputError
+        An unknown kind, no or the wrong inputs (a missing file, a file of the wrong kind,
+        too many), a dataset without what the figure needs, or a bad option value: one
+        line each.
     """
     if kind not in KINDS:
         raise InputError(f"unknown plot kind '{kind}': choose one of {', '.join(KINDS)}")

@@ -12,7 +12,7 @@ or the report itself. Panels, top to bottom, against film time t [ms]:
   systematic misses the noise hides) and the band +-sigma when the fit was
   given its position noise (``position_sigma`` a number; not when it was
   estimated from the residuals);
-* on its own axis, the cost 1/2 |r|^2 of every model run against its index
+* on its own axis, the cost ``1/2 |r|^2`` of every model run against its index
   (log scale), one marker and colour per stage (design, tao, derivative,
   jacobian), failed runs as red crosses at their cost (the cost of the
   :data:`chaints.calibration.fit.FAILED_MISS` residuals), the lowest cost so far as a

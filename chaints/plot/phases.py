@@ -2,7 +2,7 @@
 
 Left: the whole record; right: a zoom on the whip, from ``zoom_ms`` before the
 first of t_vmax, t_whip_start, t_fall, t_whip_end to ``zoom_ms`` after the
-last, frames as dots. Top: the tip height y; bottom: the tip speed |v| and the
+last, frames as dots. Top: the tip height y; bottom: the tip speed ``|v|`` and the
 vertical velocity v_y, the solver's (``/tip/velocity``). The phases, from the
 case file's ``/metrics``:
 

@@ -1,14 +1,14 @@
-"""Force on the support O over time: |F_O| / (M g) and its components.
+"""Force on the support O over time: ``|F_O| / (M g)`` and its components.
 
 ``/support/force`` is the force of the chain on O (docs/model.md, 'Force
 on the support'); its vertical part is negative (the chain pulls O down).
 Left: the whole record; right: a zoom of ``zoom_ms`` either side of the peak of
-|F_O|, which is marked (value and time) with the metrics ``tension_max`` and
+``|F_O|``, which is marked (value and time) with the metrics ``tension_max`` and
 ``t_tension_max`` (the solver's value, located between frames) unless
 the frames disagree with it by more than 25 %, in which case the frames'
 peak is marked and the metric quoted beside it. For one case the components F_Ox/(Mg), F_Oy/(Mg) are
 drawn as well and the phases are shaded (see :mod:`chaints.plot.kinematics`);
-for several cases only |F_O|/(Mg) is overlaid. At rest |F_O| is about half
+for several cases only ``|F_O|/(Mg)`` is overlaid. At rest ``|F_O|`` is about half
 the weight (O carries one strand of the U).
 """
 

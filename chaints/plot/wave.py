@@ -1,6 +1,6 @@
 """The transverse wave the whip sends up the chain, and the buckle before it (paper Fig. 14).
 
-(a) Space-time map of the bending rate: colour log10 |thetadot| (eq. 21,
+(a) Space-time map of the bending rate: colour ``log10 |thetadot|`` (eq. 21,
     :func:`chaints.model.wave.turn_rate`) at the interior nodes, against time and
     their arc length from the tip, from ``zoom_ms`` before t_whip_start (t_fall
     without it) to the end of the record, or over ``times_ms`` = T0,T1. The
@@ -83,7 +83,7 @@ def _frames(t: np.ndarray, window: tuple[float, float], option: str) -> np.ndarr
 
 
 def rate_map(case: CaseData, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Time [ms], arc length from the tip [m] and |thetadot| [rad/s] at the interior nodes
+    """Time [ms], arc length from the tip [m] and ``|thetadot|`` [rad/s] at the interior nodes
     of ``frames``, each (frames, NE - 1)."""
     X, V = case["nodes/position"][frames], case["nodes/velocity"][frames]
     s = arc_from_tip(X)[:, 1:-1]

@@ -24,7 +24,7 @@ from ..schema.case import Case
 from .reasons import SNES_REASONS, TS_REASONS
 
 RESIDUAL_TOL = 1e-8  # N, max-norm
-#: the residual's rounding floor is about K eps_mach |x| (an element length rounded to one
+#: the residual's rounding floor is about K eps_mach ``|x|`` (an element length rounded to one
 #: ulp of the node positions, times the stiffest wall K): 1.7e-8 N measured at k_c = 1e8 N/m,
 #: L = 1.512 m; this many times K eps_mach L is accepted where it exceeds RESIDUAL_TOL
 ROUNDING = 8.0

@@ -5,14 +5,14 @@ to up; the paper's whipping phase is where "the direction of the vertical
 motion of the tip changes sign" (docs/model.md, "Phases and what to
 measure"). The indicators, by slot:
 
-0. ``t_fall``: vy crosses upward, the end of the unfolding;
-1. speed peaks of the tip: d|v|/dt = v . a / |v| crosses downward, so the peak
-   tip speed before t_fall is a located value, not a sample;
-2. and 3. ``t_whip_start``: vy + |vx| crosses upward, the velocity turning to
-   45 degrees below horizontal; the last such crossing before t_fall counts,
-   a downward crossing (slot 3) withdraws an earlier one;
-4. ``t_whip_end``: vy - |vx| crosses upward after t_fall, 45 degrees above;
-5. ``t_rebound_apex``: vy crosses downward after t_fall, the top of the rebound.
+* slot 0, ``t_fall``: vy crosses upward, the end of the unfolding;
+* slot 1, speed peaks of the tip: ``d|v|/dt = v . a / |v|`` crosses downward, so the peak
+  tip speed before t_fall is a located value, not a sample;
+* slots 2 and 3, ``t_whip_start``: ``vy + |vx|`` crosses upward, the velocity turning to
+  45 degrees below horizontal; the last such crossing before t_fall counts,
+  a downward crossing (slot 3) withdraws an earlier one;
+* slot 4, ``t_whip_end``: ``vy - |vx|`` crosses upward after t_fall, 45 degrees above;
+* slot 5, ``t_rebound_apex``: vy crosses downward after t_fall, the top of the rebound.
 
 Every indicator is held at a constant sign while it is off: until the tip has
 first fallen 1 % of L (so that the rest state at t = 0 is never taken for a
@@ -42,7 +42,7 @@ class PhaseEvents:
     #: +1: only upward crossings; -1: only downward (slots in the module docstring)
     directions = (1, -1, 1, -1, 1, -1)
     terminate = (False,) * 6
-    #: velocities to 1e-7 m/s; v . a to 1e-3 m^2/s^3 (its scale is |v| |a| ~ 1e5)
+    #: velocities to 1e-7 m/s; v . a to 1e-3 m^2/s^3 (its scale is ``|v| |a|`` ~ 1e5)
     tolerances = (1e-7, 1e-3, 1e-7, 1e-7, 1e-7, 1e-7)
 
     def __init__(

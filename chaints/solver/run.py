@@ -34,12 +34,32 @@ from .problem import integrate
 class CaseResult:
     """Outcome of one case: ``status`` is "ok", "failed" or "interrupted", ``reason`` says why.
 
-    ``notes`` say which phases the run did not reach (their metrics are NaN).
-    ``series`` holds the frame times and the tip height and support tension
-    at them (``time``, ``tip_y``, ``support_tension``), the time series a
-    sweep's dataset carries; ``tip`` the tip's frames (``t``, ``position``,
-    ``velocity``, shape (frames, 2)) that a fit compares with a film. Both
-    are empty when the run produced no frames.
+    Attributes
+    ----------
+    status : str
+        ``"ok"``; ``"failed"`` (the run or its rest shape failed: a result, recorded);
+        ``"interrupted"`` (stopped by a signal: not a result, nothing written).
+    reason : str
+        Why it failed or stopped, one line a user can act on (PETSc's converged reason,
+        ``max_steps``, ``max_wall``, a bend through pi, ...); empty when ok.
+    metrics : dict of str to float
+        Every metric of :data:`chaints.schema.quantities.METRICS`, NaN for a phase the run
+        did not reach (and for all of them when it failed before any frame).
+    solver : dict
+        Solver statistics: steps, rejected steps, SNES and KSP iterations, evaluations,
+        the converged reason, ``t_reached``, ``wall_time``, the rest shape's residual and
+        method.
+    path : pathlib.Path or None
+        The case file written, None without ``output``.
+    notes : list of str
+        The phases the run did not reach (their metrics are NaN).
+    series : dict of str to numpy.ndarray
+        The frame times and the tip height and support tension at them (``time``,
+        ``tip_y``, ``support_tension``), the time series a sweep's dataset carries;
+        empty when the run produced no frames.
+    tip : dict of str to numpy.ndarray
+        The tip's frames (``t``, ``position``, ``velocity``, shape (frames, 2)) that a fit
+        compares with a film; empty when the run produced no frames.
     """
 
     status: str
@@ -55,15 +75,35 @@ class CaseResult:
 def run_case(
     case: Case, output: str | Path | None = None, extra_attrs: dict[str, Any] | None = None
 ) -> CaseResult:
-    """Solve ``case``; write its HDF5 file to ``output`` when given.
+    """Solve ``case``: its rest shape, the release, the metrics; write its file if asked.
 
     PETSc options must already be in the options database
     (:func:`chaints.solver.options.init`); they apply to the TS, its SNES, KSP and PC.
-    The case file records the software versions (:func:`versions`) too.
-    On a stop request the run ends at its next step and comes back
-    ``"interrupted"``, with nothing written; so does any error raised while
-    a stop request is pending (a KeyboardInterrupt inside a PETSc callback
-    surfaces as ``PETSc.Error``).
+    A simulation failure never raises: it comes back as ``status = "failed"`` with its
+    reason, and the case file records it too, with the frames computed so far. On a stop
+    request (:mod:`chaints._util.interrupt`) the run ends at its next step and comes back
+    ``"interrupted"``, with nothing written; so does any error raised while a stop request
+    is pending (a KeyboardInterrupt inside a PETSc callback surfaces as ``PETSc.Error``).
+
+    Parameters
+    ----------
+    case
+        The case (:func:`chaints.schema.case.load_case`, ``chaints.Case(...)``).
+    output
+        The case file to write (netCDF-4, docs/case.md); None writes nothing.
+    extra_attrs
+        More root attributes for the case file, after the software versions
+        (:func:`versions`); a sweep adds its bookkeeping.
+
+    Returns
+    -------
+    CaseResult
+        Status, reason, metrics, solver statistics, the file written and the time series.
+
+    Raises
+    ------
+    chaints._util.atomicfile.WriteError
+        The disk refused the case file (full, read-only); nothing is left under ``output``.
     """
     wall0 = time.perf_counter()
     arrays: dict[str, np.ndarray] = {}
@@ -146,7 +186,14 @@ def _interrupted(solver: dict[str, Any], wall0: float, reason: str = "") -> Case
 
 
 def versions() -> dict[str, str]:
-    """chaints, PETSc, petsc4py, MPI library and mpi4py versions of this process."""
+    """chaints, PETSc, petsc4py, MPI library and mpi4py versions of this process.
+
+    Returns
+    -------
+    dict of str to str
+        ``chaints_version``, ``petsc_version``, ``petsc4py_version``, ``mpi_library`` (the
+        first line of MPI's own) and ``mpi4py_version``: root attributes of a case file.
+    """
     major, minor, sub = PETSc.Sys.getVersion()
     return {
         "chaints_version": __version__,

@@ -1,4 +1,4 @@
-"""The netCDF-4 layout of one case (README, 'Case file layout'): write it atomically, read it back.
+"""The netCDF-4 layout of one case (docs/case.md, its layout): write it atomically, read it back.
 
 A case file is netCDF-4 (HDF5 underneath, written with h5netcdf): the
 dimensions ``t`` (frames), ``node``, ``element`` and ``component`` (x, y)
@@ -44,8 +44,11 @@ from .._util.provenance import history_line
 from .._version import __version__
 from ..schema.quantities import METRICS, PARAMETERS
 
+#: the layout written (root attribute ``layout_version``); layout 1 is still read
 LAYOUT_VERSION = 2
+#: the root attribute ``Conventions``
 CONVENTIONS = "CF-1.10"
+#: the root attribute ``references``: the paper whose model runs
 REFERENCES = "Markou et al., Int. J. Non-Linear Mech. (2023), doi:10.1016/j.ijnonlinmec.2022.104257"
 
 #: array path -> (units, long_name, dimensions)
@@ -75,7 +78,18 @@ _LAYOUT_1 = {"t": "time"}  # array paths that layout 1 named differently
 
 
 def encode_attr(value: Any) -> Any:
-    """A value as an HDF5/netCDF attribute: None -> "none", bool -> 0/1, containers -> JSON."""
+    """A value as an HDF5/netCDF attribute: None -> "none", bool -> 0/1, containers -> JSON.
+
+    Parameters
+    ----------
+    value
+        A case key's value, a solver statistic or a root attribute.
+
+    Returns
+    -------
+    Any
+        ``value`` itself when HDF5 stores it as it is (numbers, text).
+    """
     if value is None:
         return "none"
     if isinstance(value, bool):
@@ -98,12 +112,39 @@ def write(
     effective: Mapping[str, Any] | None = None,
     notes: list[str] | None = None,
 ) -> Path:
-    """Write one case file; ``arrays`` maps array paths of :data:`DATASETS` to arrays.
+    """Write one case file, atomically: under its final name only when complete.
 
-    ``params`` (the case as given) go to ``/parameters``, ``effective`` (the
-    per-element values the kernels used, ``Case.model_params()``) to
-    ``/model``, ``metrics`` to ``/metrics`` with ``notes`` (what the run did
-    not reach) as its attribute; ``extra_attrs`` to the root's attributes.
+    Parameters
+    ----------
+    path
+        The case file to write; its folder must exist.
+    params
+        The resolved case (``Case.resolved()``), to ``/parameters``.
+    arrays
+        Array path of :data:`DATASETS` -> array (``t`` first; empty for a run without
+        frames). The dimensions' sizes come from ``t`` and ``params["n_elements"]``.
+    metrics
+        Metric name -> value (:data:`chaints.schema.quantities.METRICS`), to ``/metrics``.
+    solver
+        Solver statistics and reasons, to ``/solver``'s attributes.
+    status, reason
+        ``"ok"`` or ``"failed"``, and why; root attributes.
+    extra_attrs
+        More root attributes (versions, the case hash, a sweep's bookkeeping).
+    effective
+        The per-element values the kernels used (``Case.model_params()``), to ``/model``.
+    notes
+        The phases the run did not reach, ``/metrics``'s attribute ``notes``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    chaints._util.atomicfile.WriteError
+        The disk refused the file (full, read-only); nothing is left under ``path``.
     """
     path = Path(path)
     buf = io.BytesIO()
@@ -182,7 +223,19 @@ def _write_scalars(
 
 
 def complete_summary(path: str | Path) -> dict[str, Any] | None:
-    """:func:`read_summary` of a case file closed after writing; None if absent or unreadable."""
+    """:func:`read_summary` of a case file closed after writing; None if absent or unreadable.
+
+    Parameters
+    ----------
+    path
+        A case file.
+
+    Returns
+    -------
+    dict or None
+        As :func:`read_summary`, or None when the file is missing, unreadable or lacks
+        ``complete = 1``.
+    """
     try:
         s = read_summary(path)
     except (OSError, KeyError, ValueError):
@@ -195,11 +248,20 @@ def damage(path: str | Path) -> str | None:
 
     Verifies the Fletcher-32 checksum of every stored chunk of every array
     against the chunk's bytes as stored (:func:`fletcher32`; no inflating, so
-    a case file of NE = 100 takes milliseconds, README "Parameter studies").
-    Says "checksum" when a chunk fails it, "incomplete" when ``complete`` is
-    not 1, "unreadable: ..." when HDF5 cannot open the file or its
-    structure, "missing" when absent. Arrays without the checksum (files of
-    chaints before 0.4) cannot be verified and are taken as they are.
+    a case file of NE = 100 takes milliseconds). Arrays without the checksum
+    (files written before it) cannot be verified and are taken as they are.
+
+    Parameters
+    ----------
+    path
+        A case file.
+
+    Returns
+    -------
+    str or None
+        ``"checksum"`` when a chunk fails its checksum, ``"incomplete"`` when
+        ``complete`` is not 1, ``"unreadable: ..."`` when HDF5 cannot open the file or its
+        structure, ``"missing"`` when it is absent; None when it is intact.
     """
     path = Path(path)
     if not path.exists():
@@ -234,7 +296,18 @@ def damage(path: str | Path) -> str | None:
 def fletcher32(raw: bytes | memoryview) -> bool:
     """True when the last 4 bytes of the stored chunk ``raw`` are the Fletcher-32 checksum
     of the rest, as HDF5's filter computes it (16-bit big-endian words, sums modulo
-    65535, stored little-endian; also HDF5's old byte-swapped form)."""
+    65535, stored little-endian; also HDF5's old byte-swapped form).
+
+    Parameters
+    ----------
+    raw
+        One chunk as stored in the file, its checksum last.
+
+    Returns
+    -------
+    bool
+        Whether the checksum matches.
+    """
     if len(raw) < 4:
         return False
     body, stored = raw[:-4], int.from_bytes(raw[-4:], "little")
@@ -275,7 +348,25 @@ def _first_line(err: BaseException) -> str:
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:
-    """Parameters, status, reason, metrics, solver statistics, notes; no trajectories."""
+    """Parameters, status, reason, metrics, solver statistics, notes; no trajectories.
+
+    Parameters
+    ----------
+    path
+        A case file, of layout 2 or 1.
+
+    Returns
+    -------
+    dict
+        ``params`` (case key -> value, None for unset), ``status``, ``reason``,
+        ``metrics`` (name -> float), ``solver`` (statistic -> value), ``notes`` (list of
+        str) and ``attrs`` (the root attributes).
+
+    Raises
+    ------
+    OSError, KeyError
+        The file is missing, not HDF5, or lacks a group of the layout.
+    """
     with h5py.File(path, "r") as h5:
         attrs = {k: _plain(v) for k, v in h5.attrs.items() if not k.startswith("_")}
         metrics = {k: float(v) for k, v in _scalars(h5["metrics"]).items()}
@@ -294,8 +385,20 @@ def read_summary(path: str | Path) -> dict[str, Any]:
 
 
 def read_arrays(path: str | Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Arrays of the layout by path (all when ``names`` is None); paths absent from the
-    file (a failed case has no trajectories) are left out."""
+    """Arrays of the layout by path; paths absent from the file are left out.
+
+    Parameters
+    ----------
+    path
+        A case file, of layout 2 or 1.
+    names
+        Array paths of :data:`DATASETS` (all when None).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Array path -> array; a failed case without frames has none.
+    """
     with h5py.File(path, "r") as h5:
         found = {n: _LAYOUT_1.get(n, n) if n not in h5 else n for n in (names or DATASETS)}
         return {n: h5[p][()] for n, p in found.items() if p in h5}
@@ -306,8 +409,19 @@ SERIES_ARRAYS = ("t", "tip/position", "support/force")
 
 
 def series(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The time series a sweep's ledger and dataset carry, from a case's arrays: ``time``,
-    ``tip_y`` and ``support_tension`` (|F_O|); those whose arrays are absent are left out."""
+    """The time series a sweep's ledger and dataset carry, from a case's arrays.
+
+    Parameters
+    ----------
+    arrays
+        Array path -> array, as :func:`read_arrays` gives them (:data:`SERIES_ARRAYS`).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``time`` (always; empty without frames), ``tip_y`` and ``support_tension``
+        (``|F_O|``); those whose arrays are absent are left out.
+    """
     out = {"time": np.asarray(arrays.get("t", np.zeros(0)))}
     if "tip/position" in arrays:
         out["tip_y"] = arrays["tip/position"][:, 1]

@@ -89,6 +89,7 @@ KEYWORDS = "falling chain, folded chain, whip, discrete chain model, parameter s
 
 
 def dataset_path(study: Study) -> Path:
+    """Where the study's dataset goes: ``<output>/<study name>.nc``."""
     return study.output / f"{study.name}.nc"
 
 
@@ -104,7 +105,30 @@ def build(
     Each case comes from the ledger when it holds a record of the case file
     on disk (:class:`chaints.store.folder.Results`), else from the case file. The
     time series are written one ledger file (or case file) at a time, so
-    memory does not grow with the number of cases.
+    memory does not grow with the number of cases. A case without a valid file
+    is ``missing``, with NaN metrics.
+
+    Parameters
+    ----------
+    study
+        The study whose output folder holds the cases.
+    history
+        The dataset's ``history`` attribute: the command that builds it
+        (:func:`chaints._util.provenance.history_line`).
+    petsc_options
+        The PETSc options the cases ran with, recorded in the attributes.
+    path
+        Where to write the dataset (default :func:`dataset_path`).
+
+    Returns
+    -------
+    pathlib.Path
+        The dataset written, complete (it appears under its name only at the end).
+
+    Raises
+    ------
+    chaints._util.atomicfile.WriteError
+        The disk refused the dataset.
     """
     out = Path(path) if path is not None else dataset_path(study)
     results = Results(study, damaged_action="left out of the dataset (status missing)")
@@ -120,8 +144,21 @@ def build(
 
 
 def cf_encoding(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
-    """Fletcher-32 on every numeric array variable (chunked); no _FillValue on coordinates
-    (CF 2.5.1; xarray gives float variables one). The sweep's dataset and a fit's report."""
+    """The ``encoding`` of ``ds.to_netcdf`` for the sweep's dataset and a fit's report.
+
+    Fletcher-32 on every numeric array variable (chunked); no ``_FillValue`` on
+    coordinates (CF 2.5.1; xarray gives float variables one).
+
+    Parameters
+    ----------
+    ds
+        The dataset about to be written.
+
+    Returns
+    -------
+    dict
+        Variable name -> its encoding.
+    """
     out: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
         enc: dict[str, Any] = {"_FillValue": None} if name in ds.coords else {}
@@ -137,6 +174,16 @@ def frame_grid(study: Study) -> np.ndarray:
     From the study alone (``fps`` and ``t_end``), so it is the full grid
     whatever ran; equal times of different ``fps`` are bitwise equal, so the
     union needs no rounding.
+
+    Parameters
+    ----------
+    study
+        The study.
+
+    Returns
+    -------
+    numpy.ndarray
+        The sorted frame times, s.
     """
     grids = {(sc.case.fps, sc.case.t_end): sc.case for sc in study.cases}
     return np.unique(np.concatenate([c.frame_times() for c in grids.values()]))
@@ -262,8 +309,19 @@ def _summary_dataset(
 
 
 def parameter_attrs(key: str) -> dict[str, str]:
-    """``long_name``, ``units`` (text keys have none) and, for a key that may be null,
-    a ``comment`` that NaN means null."""
+    """The netCDF attributes of a case key's variable in the dataset.
+
+    Parameters
+    ----------
+    key
+        A case key (:data:`chaints.schema.quantities.PARAMETERS`, or ``petsc``).
+
+    Returns
+    -------
+    dict of str to str
+        ``long_name``, ``units`` (text keys have none) and, for a key that may be null,
+        a ``comment`` that NaN means null.
+    """
     units, long_name = PETSC_OPTIONS if key == "petsc" else PARAMETERS[key]
     attrs = {"units": units, "long_name": long_name} if units else {"long_name": long_name}
     if key in NULLABLE:
@@ -281,8 +339,20 @@ def _parameter_value(value: Any) -> Any:
 
 
 def metadata(study: Study) -> dict[str, str]:
-    """ACDD attributes: the study's ``metadata:`` over defaults for ``summary``,
-    ``keywords``, ``license`` (not specified) and ``creator_name`` (the login name)."""
+    """The dataset's ACDD attributes: the study's ``metadata:`` over the defaults.
+
+    Parameters
+    ----------
+    study
+        The study.
+
+    Returns
+    -------
+    dict of str to str
+        Defaults for ``summary`` (the study described), ``keywords``, ``license`` (not
+        specified) and ``creator_name`` (the login name), overridden and extended by the
+        study's ``metadata:``.
+    """
     swept = (" x " if study.combine == "product" else ", ").join(study.sweep)
     try:
         login = getpass.getuser()
@@ -366,8 +436,30 @@ def merge(
 ) -> tuple[Path, Study]:
     """Rebuild the dataset of the study in ``output_dir`` from its records and case files.
 
-    The study is ``study_file`` if given, else the one the folder stores
-    (:func:`chaints.store.folder.read_study`).
+    What ``chaints merge`` does, after the slices of a job array or to refresh a dataset.
+    Case files of chaints 0.1.0's flat layout are first moved into ``cases/<h>/``.
+
+    Parameters
+    ----------
+    output_dir
+        A study's output folder.
+    history
+        The dataset's ``history`` attribute (the command).
+    study_file
+        The study file; default: the one the folder stores, ``study.json``
+        (:func:`chaints.store.folder.read_study`).
+
+    Returns
+    -------
+    tuple of (pathlib.Path, chaints.schema.study.Study)
+        The dataset written (:func:`build`) and the study it is of.
+
+    Raises
+    ------
+    chaints.errors.InputError
+        ``output_dir`` is not a study's output folder, or the study file is bad.
+    chaints._util.atomicfile.WriteError
+        The disk refused the dataset.
     """
     adopt_flat_layout(output_dir)
     study = read_study(output_dir, study_file)

@@ -145,6 +145,24 @@ def read_study(output: str | Path, study_file: str | Path | None = None) -> Stud
 
     Stored means ``study.json``, or else the newest complete case file's
     ``study_definition`` (folders of older runs).
+
+    Parameters
+    ----------
+    output
+        A study's output folder.
+    study_file
+        A study file to read instead, with ``output`` as its output folder.
+
+    Returns
+    -------
+    chaints.schema.study.Study
+        The study, its cases expanded as when it ran.
+
+    Raises
+    ------
+    chaints.errors.InputError
+        ``output`` is no folder, its ``study.json`` is not a study record, or it holds
+        neither that nor a complete case file of a sweep.
     """
     output = Path(output)
     if not output.is_dir():

@@ -22,9 +22,28 @@ from ..errors import InputError
 def open_study(path: str | Path, promote: str | Iterable[str] = (), **kwargs: Any) -> xr.Dataset:
     """The sweep dataset at ``path`` (lazily, as ``xr.open_dataset(path, **kwargs)``).
 
-    ``promote`` names scalar parameters (0-d coordinates, e.g. ``opening`` in
-    a study that does not sweep it) to become length-1 dimensions of every
-    variable: ``xr.combine_by_coords`` orders datasets along dimensions only.
+    Parameters
+    ----------
+    path
+        A study's dataset, ``<output>/<study name>.nc`` (``chaints sweep``, ``chaints merge``).
+    promote
+        Scalar parameters (0-d coordinates, e.g. ``opening`` in a study that does not sweep
+        it) to become length-1 dimensions of every variable: ``xr.combine_by_coords``
+        orders datasets along dimensions only, so two studies then combine into one.
+    **kwargs
+        Passed to ``xarray.open_dataset``.
+
+    Returns
+    -------
+    xarray.Dataset
+        The metrics, status, reason, solver statistics and ``case_file`` over the swept keys,
+        ``tip_y`` and ``support_tension`` over them and ``t``; opened lazily.
+
+    Raises
+    ------
+    chaints.errors.InputError
+        A key of ``promote`` that is not a scalar parameter of the dataset (the line names
+        the scalar ones).
     """
     keys = [promote] if isinstance(promote, str) else list(promote)
     ds = xr.open_dataset(path, **kwargs)
@@ -40,5 +59,19 @@ def open_study(path: str | Path, promote: str | Iterable[str] = (), **kwargs: An
 
 
 def open_case(path: str | Path, **kwargs: Any) -> xr.DataTree:
-    """The whole case file at ``path`` as a tree of datasets (its groups), lazily."""
+    """The whole case file at ``path`` as a tree of datasets (its groups), lazily.
+
+    Parameters
+    ----------
+    path
+        A case file (``chaints run -o``, or ``cases/<h>/case-<hash>.h5`` in a study's folder).
+    **kwargs
+        Passed to ``xarray.open_datatree``; the engine is ``h5netcdf`` unless given.
+
+    Returns
+    -------
+    xarray.DataTree
+        One node per group of the layout (``tip``, ``nodes``, ``energy``, ``metrics``, ...),
+        with the named dimensions ``t``, ``node``, ``element`` and ``component``.
+    """
     return xr.open_datatree(path, **{"engine": "h5netcdf", **kwargs})

@@ -1,9 +1,9 @@
 """What is left of a study: done, failed and remaining cases, and the core-hours still needed.
 
 ``chaints status OUTPUT_DIR`` runs nothing: it reads the output folder
-(:class:`chaints.store.Results`, the ledger first) and prices the remaining
+(:class:`chaints.store.folder.Results`, the ledger first) and prices the remaining
 cases by their estimated cost at the seconds per cost unit this study's
-finished cases took (:func:`chaints.study.seconds_per_cost`).
+finished cases took (:func:`chaints.schema.study.seconds_per_cost`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,20 @@ class StudyStatus:
 
 
 def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
-    """Read ``study``'s output folder and count what is done and what is left."""
+    """Read ``study``'s output folder and count what is done and what is left.
+
+    Parameters
+    ----------
+    study
+        The study, with its output folder (:func:`chaints.store.folder.read_study`).
+    max_failures
+        How many failed cases to list with their reasons.
+
+    Returns
+    -------
+    StudyStatus
+        The counts, the core-hours spent and left, and the first failures.
+    """
     results = Results(study, damaged_action="not counted as done")
     ok = failed = 0
     done_seconds = 0.0
@@ -73,7 +86,18 @@ def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
 
 
 def format_status(st: StudyStatus) -> str:
-    """The human-readable report of :func:`study_status`."""
+    """The human-readable report of :func:`study_status`, as ``chaints status`` prints it.
+
+    Parameters
+    ----------
+    st
+        What :func:`study_status` found.
+
+    Returns
+    -------
+    str
+        Several lines, without the last newline.
+    """
     basis = (
         f"{st.calibrated_on} finished cases"
         if st.calibrated_on

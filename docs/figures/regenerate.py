@@ -1,4 +1,4 @@
-"""Regenerate the README's figures from the shipped studies, with the documented commands.
+"""Regenerate the figures of the README and docs/figures.md from the shipped studies.
 
     python docs/figures/regenerate.py [--np N]
 

@@ -1,0 +1,58 @@
+"""Sphinx configuration of the chaints documentation (MyST Markdown, autodoc, napoleon).
+
+Build (warnings are errors)::
+
+    .venv/bin/sphinx-build -W --keep-going -b html docs docs/_build/html
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS / "_ext"))  # chaints_tables: the tables generated from the code
+sys.path.insert(0, str(DOCS.parent))  # the package itself, installed or not
+
+from chaints import __version__  # noqa: E402
+
+project = "chaints"
+author = "the chaints developers"
+copyright = "2026, the chaints developers"
+release = __version__
+version = __version__
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "chaints_tables",
+]
+
+source_suffix = {".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "figures/*.py"]
+
+# MyST: $...$ is left alone (the model's prose uses plain text maths), heading anchors
+# for links such as model.md#parameter-box
+myst_enable_extensions = ["colon_fence", "deflist"]
+myst_heading_anchors = 4
+
+# autodoc and napoleon: numpydoc-style sections, members in source order
+napoleon_google_docstring = False
+napoleon_numpy_docstring = True
+napoleon_use_rtype = False
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+autodoc_default_options = {"members": True, "show-inheritance": False}
+
+# every reference to a chaints name must resolve; references to other packages' names
+# cannot be checked offline (no intersphinx here) and are left as text
+nitpicky = True
+nitpick_ignore_regex = [(r"py:.*", r"(?!chaints\b).*")]
+# broken references in docstrings that other branches of issue 20 are rewriting
+# (chaints/schema/study.py): remove each entry once its fix has landed
+nitpick_ignore = [("py:class", "chaints.schema.case.InputError")]
+
+html_theme = "alabaster"
+html_title = f"chaints {__version__}"
