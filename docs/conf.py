@@ -41,9 +41,13 @@ myst_heading_anchors = 4
 # autodoc and napoleon: numpydoc-style sections, members in source order
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
-napoleon_use_rtype = False
+napoleon_use_rtype = True  # the Returns type as :rtype:, so autodoc adds no second one
 autodoc_member_order = "bysource"
-autodoc_typehints = "signature"
+autodoc_typehints = "description"
+autodoc_typehints_description_target = "documented_params"
+# type names in full, so that each resolves to one target; shown without their module
+autodoc_typehints_format = "fully-qualified"
+python_use_unqualified_type_names = True
 autodoc_default_options = {"members": True, "show-inheritance": False}
 
 # every reference to a chaints name must resolve; references to other packages' names

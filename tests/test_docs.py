@@ -24,6 +24,7 @@ from chaints._util.interrupt import SIGNALS
 from chaints.schema.box import BOX, RUN_CONTROL
 from chaints.schema.case import Case
 from chaints.schema.quantities import METRICS, PARAMETERS
+from chaints.store.casefile import DATASETS
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -101,6 +102,23 @@ def test_a_hand_column_for_a_row_the_code_does_not_have_is_an_error(tmp_path):
     tables, _, warnings = build(tmp_path, page)
     assert tables == []
     assert "t_falls: not a row of this table" in warnings
+
+
+def test_the_case_file_table_is_the_layout(tmp_path):
+    page = "# t\n\n```{chaints-case-file}\n:columns: note\n\nwave/front: NaN first\n```\n"
+    (table,), _, warnings = build(tmp_path, page)
+    assert warnings == ""
+    rows = {r[0]: r for r in table[1:]}
+    assert list(rows) == [f"/{path}" for path in DATASETS]
+    units, long_name, dims = DATASETS["nodes/velocity"]
+    assert rows["/nodes/velocity"] == [
+        "/nodes/velocity",
+        f"({', '.join(dims)})",
+        units,
+        long_name,
+        "",
+    ]
+    assert rows["/wave/front"][-1] == "NaN first"
 
 
 def test_the_exit_codes_table_is_the_constants_and_the_signals():

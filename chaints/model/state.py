@@ -165,7 +165,7 @@ class ChainState:
 
     Parameters
     ----------
-    case
+    case : chaints.schema.case.Case
         The case; its per-element values (``Case.model_params()``) are packed.
 
     Attributes

@@ -9,6 +9,8 @@ directive              rows, from
 ``chaints-case-keys``  the case keys (``model`` or ``solver``), ``Case.model_fields``: default,
                        what is allowed; units and long name from ``quantities.PARAMETERS``
 ``chaints-metrics``    :data:`chaints.schema.quantities.METRICS`: name, units, long name
+``chaints-case-file``  the arrays of a case file, ``chaints.store.casefile.DATASETS``: path,
+                       dimensions, units, long name
 ``chaints-exit-codes`` the ``EXIT_*`` constants of :mod:`chaints.errors` and their ``#:``
                        comments, then 128 + signum for the signals a run stops on
 ``chaints-layers``     the layers contract of ``pyproject.toml`` (``[tool.importlinter]``), top
@@ -179,6 +181,18 @@ def metric_rows() -> tuple[Row, list[Row]]:
     return head, [[code(k), units(u), name] for k, (u, name) in METRICS.items()]
 
 
+def case_file_rows() -> tuple[Row, list[Row]]:
+    """The arrays of a case file: path, dimensions, units, long name."""
+    from chaints.store.casefile import DATASETS
+
+    head = ["array", "dimensions", "units", "long name"]
+    rows = [
+        [code(f"/{path}"), f"({', '.join(dims)})", units(u), name]
+        for path, (u, name, dims) in DATASETS.items()
+    ]
+    return head, rows
+
+
 def exit_code_rows() -> tuple[Row, list[Row]]:
     """The exit status of a ``chaints`` command: the ``EXIT_*`` constants with their ``#:``
     comments, then 128 + signum for each signal a run stops on."""
@@ -304,7 +318,7 @@ class Table(SphinxDirective):
 
     @staticmethod
     def _key(cell: str) -> str:
-        return cell.strip("`")
+        return cell.strip("`").lstrip("/")
 
     def inline(self, text: str) -> list[nodes.Node]:
         found, messages = self.state.inline_text(text, self.lineno)
@@ -378,6 +392,13 @@ class MetricsTable(Table):
         return metric_rows()
 
 
+class CaseFileTable(Table):
+    sources = ("chaints/store/casefile.py",)
+
+    def rows(self) -> tuple[Row, list[list[Any]]]:
+        return case_file_rows()
+
+
 class ExitCodesTable(Table):
     sources = ("chaints/errors.py", "chaints/_util/interrupt.py")
 
@@ -396,6 +417,7 @@ def setup(app: Any) -> dict[str, Any]:
     app.add_directive("chaints-box", BoxTable)
     app.add_directive("chaints-case-keys", CaseKeysTable)
     app.add_directive("chaints-metrics", MetricsTable)
+    app.add_directive("chaints-case-file", CaseFileTable)
     app.add_directive("chaints-exit-codes", ExitCodesTable)
     app.add_directive("chaints-layers", LayersTable)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
