@@ -40,7 +40,7 @@ def two_studies(tmp_path, n_b=(0.5, 1.0)):
 
 
 def test_two_studies_combine_by_coords(tmp_path):
-    """The call of the README's analysis section."""
+    """The call of docs/studies.md, "Combining studies"."""
     (sa, a), (sb, b) = two_studies(tmp_path)
     parts = [chaints.open_study(p, promote=["opening"]) for p in (a, b)]
     ds = xr.combine_by_coords(parts, join="outer", combine_attrs="drop_conflicts")
