@@ -49,7 +49,7 @@ import numpy as np
 
 from chaints.schema.case import Case
 from chaints.schema.quantities import METRICS
-from chaints.schema.study import Study, make_study
+from chaints.schema.study import Study, StudyFile
 from chaints.store import casefile
 from chaints.store.dataset import build
 from chaints.store.folder import case_attrs, case_path
@@ -336,7 +336,9 @@ def sweep(
     and its dataset. Cases by flat index: ``failed`` ones get status "failed" (their
     metrics stay finite), ``missing`` ones no file."""
     data = {"base": {**BASE, **(base or {})}, "sweep": sweep_keys, "combine": combine}
-    study = make_study(data, base_dir=folder, name=name, text=f"synthetic study {name}\n")
+    study = StudyFile.parse(
+        data, base_dir=folder, name=name, text=f"synthetic study {name}\n"
+    ).expand()
     study.output.mkdir(parents=True, exist_ok=True)
     for sc in study.cases:
         if sc.index in missing:

@@ -8,8 +8,8 @@ import yaml
 
 from chaints.errors import InputError
 from chaints.schema.box import BOX, RUN_CONTROL, box_summary, outside_box
-from chaints.schema.case import Case, make_case
-from chaints.schema.study import NOT_SWEEPABLE, key_kind, make_study
+from chaints.schema.case import Case
+from chaints.schema.study import NOT_SWEEPABLE, StudyFile, key_kind
 
 from _sweeputil import chaints, write_study
 
@@ -21,8 +21,8 @@ def corner(key: str, value: float) -> Case:
     reference_elements: at NE = reference_elements, no rescaling)."""
     extra = {"reference_elements": {"n_elements": value}}.get(key, {})
     if BOX[key].scale:
-        value *= getattr(make_case(extra), BOX[key].scale)
-    return make_case({**extra, key: value})
+        value *= getattr(Case.parse(extra), BOX[key].scale)
+    return Case.parse({**extra, key: value})
 
 
 def test_every_numeric_key_has_a_box_or_is_run_control():
@@ -59,7 +59,7 @@ def outside_cases(key: str) -> list[tuple[float, Case]]:
     for v in candidates:
         for make in (
             corner,
-            lambda k, x: make_case({k: x * Case().length if k == "opening" else x}),
+            lambda k, x: Case.parse({k: x * Case().length if k == "opening" else x}),
         ):
             try:
                 out.append((v, make(key, v)))
@@ -100,9 +100,9 @@ def test_the_rescaled_keys_are_checked_per_element():
 
 
 def test_the_summary_counts_cases_and_gives_the_range_of_their_values():
-    study = make_study(
+    study = StudyFile.parse(
         {"base": {"n_elements": 20}, "sweep": {"eps": [1e-6, 1e-5, 1e-3], "n": [0.0, 1.0]}}
-    )
+    ).expand()
     (line,) = box_summary(study.cases, study.sweep)
     assert line == (
         "4 of 6 cases have key 'eps' outside the documented box [0.0001, 0.1] "
@@ -110,20 +110,20 @@ def test_the_summary_counts_cases_and_gives_the_range_of_their_values():
         '(docs/model.md, "Parameter box")'
     )
     # a base value outside: every case, checked once
-    study = make_study({"base": {"k_d": 0.0}, "sweep": {"n": [0.0, 0.5, 1.0]}})
+    study = StudyFile.parse({"base": {"k_d": 0.0}, "sweep": {"n": [0.0, 0.5, 1.0]}}).expand()
     (line,) = box_summary(study.cases, study.sweep)
     assert line.startswith(
         "3 of 3 cases have key 'k_d' outside the documented box [10000, 1e+08] N"
     )
     assert "(value 0.0)" in line
-    inside = make_study({"sweep": {"opening": [0.045, 0.087]}})
+    inside = StudyFile.parse({"sweep": {"opening": [0.045, 0.087]}}).expand()
     assert box_summary(inside.cases, inside.sweep) == []
 
 
 def test_the_summary_follows_the_opening_with_the_length():
-    study = make_study(
+    study = StudyFile.parse(
         {"sweep": {"length": [0.5, 1.512], "opening": [0.49, 1.0]}, "combine": "zip"}
-    )
+    ).expand()
     (line,) = box_summary(study.cases, study.sweep)
     assert line.startswith("1 of 2 cases have key 'opening' outside the documented box")
     assert "[0.005, 0.95] x length" in line and "(value 0.49)" in line

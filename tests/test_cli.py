@@ -12,9 +12,13 @@ BAD = [
     (
         "wrong type",
         "n_elements: 10.5\n",
-        "key 'n_elements': value 10.5 is not allowed: input should be a valid integer",
+        "key 'n_elements': value 10.5 is not allowed: must be an integer",
     ),
-    ("string for a number", "mass: heavy\n", "key 'mass': value 'heavy' is not allowed"),
+    (
+        "string for a number",
+        "mass: heavy\n",
+        "key 'mass': value 'heavy' is not allowed: must be a number",
+    ),
     ("zero length", "length: 0\n", "key 'length': value 0 is not allowed: must be > 0"),
     ("negative mass", "mass: -0.031\n", "key 'mass': value -0.031 is not allowed: must be > 0"),
     ("n above 1", "n: 1.5\n", "key 'n': value 1.5 is not allowed: must be <= 1"),
@@ -22,10 +26,10 @@ BAD = [
     (
         "opening not below L",
         "opening: 1.6\n",
-        "opening: value 1.6 is not allowed: must be in (0, length)",
+        "key 'opening': value 1.6 is not allowed: must be in (0, length)",
     ),
     ("opening zero", "opening: 0.0\n", "key 'opening': value 0.0 is not allowed: must be > 0"),
-    ("gap too large", "gap: 0.02\n", "gap: value 0.02 is not allowed: must be in [0, l0)"),
+    ("gap too large", "gap: 0.02\n", "key 'gap': value 0.02 is not allowed: must be in [0, l0)"),
     ("negative gap", "gap: -1e-3\n", "key 'gap': value -0.001 is not allowed: must be >= 0"),
     (
         "unknown law",

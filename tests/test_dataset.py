@@ -12,7 +12,7 @@ import xarray as xr
 from chaints.errors import InputError
 from chaints.schema.case import Case
 from chaints.schema.quantities import METRICS, PARAMETERS, SOLVER_STATS
-from chaints.schema.study import make_study
+from chaints.schema.study import StudyFile
 from chaints.solver.recorder import Recorder
 from chaints.store import casefile
 from chaints.store.dataset import (
@@ -61,7 +61,7 @@ def fake_case(study, sc, n_frames=None, status="ok", reason="", versions=VERSION
 
 @pytest.fixture
 def product(tmp_path):
-    s = make_study(
+    s = StudyFile.parse(
         {
             "base": {"n_elements": 20, "t_end": 0.02, "fps": 500.0},  # 11 frames
             "sweep": {"n": [0, 1], "opening": [0.045, 0.087, 0.128]},
@@ -69,7 +69,7 @@ def product(tmp_path):
         base_dir=tmp_path,
         name="prod",
         text="sweep: ...\n",
-    )
+    ).expand()
     s.output.mkdir()
     return s
 
@@ -153,7 +153,7 @@ def test_product_layout(product):
 
 
 def test_zip_layout_and_dependent_parameter(tmp_path):
-    s = make_study(
+    s = StudyFile.parse(
         {
             "base": {"t_end": 0.01},
             "sweep": {"k_c": [5e5, 9e5], "fps": [500.0, 300.0]},
@@ -161,7 +161,7 @@ def test_zip_layout_and_dependent_parameter(tmp_path):
         },
         base_dir=tmp_path,
         name="z",
-    )
+    ).expand()
     s.output.mkdir()
     for sc in s.cases:
         fake_case(s, sc)
@@ -186,7 +186,7 @@ def test_stale_and_foreign_files_are_not_taken(product):
     sc0, sc1 = s.cases[:2]
     fake_case(s, sc0, 5)
     # a file under sc1's name holding another case, and a truncated file
-    other = make_study({"sweep": {"n": [0.5]}}, base_dir=s.output.parent, name="prod")
+    other = StudyFile.parse({"sweep": {"n": [0.5]}}, base_dir=s.output.parent, name="prod").expand()
     casefile.write(
         case_path(s, sc1),
         params=other.cases[0].case.resolved(),
@@ -345,9 +345,9 @@ def test_both_engines_read_named_dimensions(product, engine):
 
 def test_metadata_of_the_study_overrides_the_defaults(tmp_path):
     meta = {"license": "CC-BY-4.0", "creator_name": "A. Tester", "project": "folded chains"}
-    s = make_study(
+    s = StudyFile.parse(
         {"base": {"t_end": 0.01}, "sweep": {"n": [1]}, "metadata": meta}, base_dir=tmp_path
-    )
+    ).expand()
     s.output.mkdir()
     a = xr.open_dataset(build(s, history="h")).attrs
     assert {k: a[k] for k in meta} == meta

@@ -14,7 +14,7 @@ import yaml
 
 import chaints
 from chaints.calibration.fit import FAILED_MISS, evaluate, run_fit, synthetic_track
-from chaints.calibration.spec import load_fit, make_fit, read_track
+from chaints.calibration.spec import FitFile, load_fit, read_track
 from chaints.schema.quantities import PARAMETERS
 from chaints.store import casefile
 
@@ -143,7 +143,7 @@ def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
     t = np.arange(101) / 2000.0
     film = synthetic_track(chaints.Case(n_elements=30, gap=2e-3, t_end=0.06), t, sigma=1e-3)
     chaints.calibration.spec.write_track(tmp_path / "track.csv", film)
-    spec = make_fit(
+    spec = FitFile.parse(
         {
             "base": {"n_elements": 30},
             "track": "track.csv",
@@ -152,7 +152,7 @@ def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
             "design": {"n": 8, "seed": 2},
         },
         base_dir=tmp_path,
-    )
+    ).spec()
     res = run_fit(
         spec, output=tmp_path / "out", petsc_args=["-tao_max_funcs", "25"], progress=False
     )
@@ -161,7 +161,7 @@ def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
     assert failed.any() and (~failed).any()
     assert res.failed == int(failed.sum()) == ds.attrs["failed_evaluations"]
     for reason in ds.reason.values[failed]:
-        assert reason.startswith("invalid case: Case.replace: gap: value ") and "l0" in reason
+        assert reason.startswith("invalid case: Case.replace: key 'gap': value ") and "l0" in reason
     assert (ds.cost.values[failed] == 0.5 * 2 * 101 * (FAILED_MISS / 1e-3) ** 2).all()
     design = ds.stage.values == "design"
     assert res.cost <= ds.cost.values[design & ~failed].min()
@@ -191,6 +191,6 @@ def test_bad_fit_file_exits_2_with_one_line_naming_the_key(tmp_path):
         assert r.returncode == 2, r.stderr
         lines = r.stderr.strip().splitlines()
         assert lines == [
-            f"chaints: error: {path}: fit.c_c: range {{'min': 0.003, 'max': 0.0001}} is not "
-            "allowed: needs min < max"
+            f"chaints: error: {path}: key 'fit.c_c': value {{'min': 0.003, 'max': 0.0001}} is "
+            "not allowed: needs min < max"
         ], r.stderr

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from scipy.optimize import curve_fit
 
-from chaints.calibration.spec import Parameter, load_fit, make_fit, read_track, write_track
+from chaints.calibration.spec import FitFile, Parameter, load_fit, read_track, write_track
 from chaints.calibration.track import Track, residuals, tip_at
 from chaints.calibration.uncertainty import correlation, covariance, reduced_chi2
 from chaints.errors import InputError
@@ -75,9 +75,9 @@ def test_parameter_maps_its_bounds_onto_the_unit_interval():
 
 def test_fixed_offset_and_default_window(folder):
     data = {k: v for k, v in GOOD.items() if k != "window"}
-    spec = make_fit(
+    spec = FitFile.parse(
         {**data, "fit": {"c_d": GOOD["fit"]["c_d"]}, "t_offset": 0.003}, base_dir=folder
-    )
+    ).spec()
     assert spec.window == (0.0, 0.2) and len(spec.track) == 401
     assert spec.offset(spec.values([0.5])) == 0.003
     assert spec.base.t_end == pytest.approx(0.2 - 0.003 + 1 / 2000)
@@ -115,35 +115,66 @@ def test_write_track_round_trips(tmp_path):
 def test_bad_tracks(tmp_path, csv, message):
     (tmp_path / "track.csv").write_text(csv)
     with pytest.raises(InputError) as err:
-        make_fit(GOOD, base_dir=tmp_path, source="f.yaml")
+        FitFile.parse(GOOD, base_dir=tmp_path, source="f.yaml").spec()
     text = str(err.value)
-    assert text.startswith(f"f.yaml: track: {tmp_path / 'track.csv'}: ") and message in text, text
+    where = f"f.yaml: key 'track': {tmp_path / 'track.csv'}: "
+    assert text.startswith(where) and message in text, text
 
 
 @pytest.mark.parametrize(
     "changes, message",
     [
-        ({"sigmas": 1}, "unknown key 'sigmas'; allowed keys: title, base, track, fit,"),
+        ({"sigmas": 1}, "key 'sigmas': unknown key (value 1); allowed keys: title, base, output,"),
         ({"fit": None}, "missing 'fit': a fit file needs track (the CSV) and fit"),
-        ({"track": 3}, "track: value 3 is not allowed: must be a CSV file's path"),
-        ({"track": "nope.csv"}, "track: "),
-        ({"fit": {"n_elements": {"min": 10, "max": 40}}}, "fit: 'n_elements': not a real-valued"),
-        ({"fit": {"axial_law": {"min": 0, "max": 1}}}, "fit: 'axial_law': not a real-valued"),
-        ({"fit": {"cd": {"min": 0, "max": 1}}}, "fit: 'cd': unknown key; allowed: length, mass,"),
-        ({"fit": {"n": {"min": 0.5, "max": 0.5}}}, "fit.n: range {'min': 0.5, 'max': 0.5} is not"),
+        ({"track": 3}, "key 'track': value 3 is not allowed: must be a CSV file's path"),
+        ({"track": "nope.csv"}, "key 'track': "),
+        (
+            {"fit": {"n_elements": {"min": 10, "max": 40}}},
+            "key 'fit.n_elements': not a real-valued",
+        ),
+        ({"fit": {"axial_law": {"min": 0, "max": 1}}}, "key 'fit.axial_law': not a real-valued"),
+        (
+            {"fit": {"cd": {"min": 0, "max": 1}}},
+            "key 'fit.cd': unknown key (value {'min': 0, 'max': 1}); allowed keys: length, mass,",
+        ),
+        (
+            {"fit": {"n": {"min": 0.5, "max": 0.5}}},
+            "key 'fit.n': value {'min': 0.5, 'max': 0.5} is not allowed: needs min < max",
+        ),
         ({"fit": {"c_d": {"min": 0, "max": 1e-3, "log": True}}}, "log: true needs min > 0"),
-        ({"fit": {"n": {"min": 0}}}, "fit.n: range {'min': 0} is missing 'max'"),
-        ({"fit": {"n": {"min": 0, "max": 1.5}}}, "fit.n.max: value 1.5 gives an invalid case: "),
-        ({"fit": {"n": [0, 1]}}, "fit.n: value [0, 1] is not allowed: must be {min, max}"),
-        ({"fit": {}}, "fit: value {} is not allowed: must map parameters"),
-        ({"t_offset": 0.001}, "t_offset: give it either as a fixed value"),
-        ({"window": [0.1, 0.05]}, "window: value [0.1, 0.05] is not allowed: must be [start, end]"),
-        ({"window": [0.3, 0.4]}, "window: [0.3, 0.4] holds 0 frame(s) of the track (0 to 0.2 s)"),
-        ({"sigma": -1}, "sigma: value -1 is not allowed: must be a position noise in m, > 0"),
-        ({"design": {"n": 0}}, "design.n: value 0 is not allowed: must be an integer >= 1"),
-        ({"design": {"size": 4}}, "design: unknown key 'size'; allowed keys: n, seed"),
-        ({"base": {"opening": 2.0}}, "base: opening: value 2.0 is not allowed"),
-        ({"base": "missing.yaml"}, "base: "),
+        ({"fit": {"n": {"min": 0}}}, "key 'fit.n': value {'min': 0} is not allowed: missing 'max'"),
+        (
+            {"fit": {"n": {"min": 0, "max": 1.5}}},
+            "key 'fit.n.max': value 1.5 is not allowed: it gives an invalid case: "
+            "key 'n': value 1.5 is not allowed: must be <= 1",
+        ),
+        (
+            {"fit": {"n": [0, 1]}},
+            "key 'fit.n': value [0, 1] is not allowed: must be a mapping with keys min, max, log",
+        ),
+        ({"fit": {}}, "key 'fit': value {} is not allowed: must map parameters"),
+        (
+            {"t_offset": 0.001},
+            "key 't_offset': value 0.001 is not allowed: it is fitted too (fit: t_offset): "
+            "give it either as a fixed value",
+        ),
+        (
+            {"window": [0.1, 0.05]},
+            "key 'window': value [0.1, 0.05] is not allowed: must be [start, end]",
+        ),
+        (
+            {"window": [0.3, 0.4]},
+            "key 'window': value [0.3, 0.4] is not allowed: it holds 0 frame(s) of the track "
+            "(0 to 0.2 s)",
+        ),
+        ({"sigma": -1}, "key 'sigma': value -1 is not allowed: must be > 0"),
+        ({"design": {"n": 0}}, "key 'design.n': value 0 is not allowed: must be >= 1"),
+        (
+            {"design": {"size": 4}},
+            "key 'design.size': unknown key (value 4); allowed keys: n, seed",
+        ),
+        ({"base": {"opening": 2.0}}, "key 'base.opening': value 2.0 is not allowed"),
+        ({"base": "missing.yaml"}, "key 'base': "),
     ],
 )
 def test_bad_fit_files(folder, changes, message):

@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import math
 import os
-import time
 
+import numpy as np
 import pytest
 import yaml
 
 from chaints._util.paths import check_output_path
 from chaints._util.yamlfile import MAX_DEPTH, read_yaml
 from chaints.errors import InputError
-from chaints.schema.case import MAX_FRAMES, Case, load_case, make_case
-from chaints.schema.study import MAX_CASES, key_kind, load_study, make_study
+from chaints.schema import study as study_module
+from chaints.schema.case import MAX_FRAMES, Case, load_case
+from chaints.schema.study import MAX_CASES, Study, StudyFile, key_kind, load_study
 
 FLOAT_KEYS = [k for k in Case.model_fields if k != "petsc" and key_kind(k) == "float"]
 
@@ -35,6 +36,20 @@ def _error(fn, *args, **kw) -> str:
     return msg
 
 
+def _study(data: dict) -> Study:
+    """The study of a mapping, validated and expanded as load_study does a file's."""
+    return StudyFile.parse(data).expand()
+
+
+def _never(what: str):
+    """A stand-in for work that must not be done: fails the test if it is called."""
+
+    def called(*args, **kw):
+        raise AssertionError(f"{what} was called")
+
+    return called
+
+
 # ---------------------------------------------------------------- finite numbers
 
 
@@ -47,7 +62,7 @@ def test_every_float_key_is_covered():
 @pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan], ids=["inf", "-inf", "nan"])
 @pytest.mark.parametrize("key", FLOAT_KEYS)
 def test_inf_and_nan_refused_for_every_float_key(key, value):
-    assert _error(make_case, {key: value}) == (
+    assert _error(Case.parse, {key: value}) == (
         f"case: key '{key}': value {value!r} is not allowed: "
         "must be a finite number (not .inf or .nan)"
     )
@@ -62,24 +77,25 @@ def test_inf_and_nan_refused_from_a_case_file(tmp_path, text):
 
 
 def test_inf_refused_in_petsc_values():
-    assert _error(make_case, {"petsc": {"ts_rtol": math.inf}}) == (
+    assert _error(Case.parse, {"petsc": {"ts_rtol": math.inf}}) == (
         "case: key 'petsc.ts_rtol': value inf is not allowed: must be text, an integer, "
         "a finite number or true/false"
     )
 
 
-def test_fps_that_makes_too_many_frames_is_refused_at_once():
-    t0 = time.perf_counter()
-    assert _error(make_case, {"fps": 1e12}) == (
-        "case: fps: value 1000000000000.0 is not allowed: with t_end 0.7 s it makes "
-        f"700000000001 frames, more than {MAX_FRAMES}: lower fps or t_end"
-    )
-    assert time.perf_counter() - t0 < 0.5
-    make_case({"fps": 10000.0})  # 7001 frames: fine
+def test_fps_that_makes_too_many_frames_is_refused_at_once(monkeypatch):
+    with monkeypatch.context() as m:  # the frames are counted, never made
+        m.setattr(np, "arange", _never("np.arange"))
+        m.setattr(Case, "frame_times", _never("Case.frame_times"))
+        assert _error(Case.parse, {"fps": 1e12}) == (
+            "case: key 'fps': value 1000000000000.0 is not allowed: with t_end 0.7 s it makes "
+            f"700000000001 frames, more than {MAX_FRAMES}: lower fps or t_end"
+        )
+    assert len(Case.parse({"fps": 10000.0}).frame_times()) == 7001  # fine
 
 
 def test_inf_in_a_sweep_is_refused(tmp_path):
-    msg = _error(make_study, {"sweep": {"mass": [0.03, math.inf]}}, base_dir=tmp_path)
+    msg = _error(_study, {"sweep": {"mass": [0.03, math.inf]}})
     assert msg == (
         "study: sweep case mass=inf: key 'mass': value inf is not allowed: "
         "must be a finite number (not .inf or .nan)"
@@ -162,11 +178,12 @@ def _seven_keys(num: int = 10) -> dict:
     return {k: {"start": 0.01, "stop": 0.02, "num": num} for k in keys}
 
 
-def test_max_cases_refuses_a_1e7_product_at_once(tmp_path):
+def test_max_cases_refuses_a_1e7_product_at_once(tmp_path, monkeypatch):
     path = _write(tmp_path / "s.yaml", yaml.safe_dump({"sweep": _seven_keys()}, sort_keys=False))
-    t0 = time.perf_counter()
-    msg = _error(load_study, path)
-    assert time.perf_counter() - t0 < 0.5
+    with monkeypatch.context() as m:  # refused before a single case is made
+        m.setattr(study_module, "_expand", _never("the expansion"))
+        m.setattr(Case, "parse", _never("Case.parse"))
+        msg = _error(load_study, path)
     assert msg == (
         f"{path}: the study makes 10000000 cases (product 10 opening x 10 c_d x 10 k_d x "
         f"10 c_c x 10 eps x 10 n x 10 g), more than max_cases = {MAX_CASES}: "
@@ -174,10 +191,13 @@ def test_max_cases_refuses_a_1e7_product_at_once(tmp_path):
     )
 
 
-def test_max_cases_refuses_a_huge_range_before_making_it(tmp_path):
-    t0 = time.perf_counter()
-    msg = _error(make_study, {"sweep": {"opening": {"start": 0.01, "stop": 0.02, "num": 10**12}}})
-    assert time.perf_counter() - t0 < 0.5
+def test_max_cases_refuses_a_huge_range_before_making_it(monkeypatch):
+    with monkeypatch.context() as m:  # no value of the range is made
+        m.setattr(np, "linspace", _never("np.linspace"))
+        m.setattr(np, "geomspace", _never("np.geomspace"))
+        m.setattr(study_module, "_expand", _never("the expansion"))
+        sweep = {"opening": {"start": 0.01, "stop": 0.02, "num": 10**12}}
+        msg = _error(_study, {"sweep": sweep})
     assert msg == (
         "study: the study makes 1000000000000 cases (sweep.opening.num = 1000000000000), "
         f"more than max_cases = {MAX_CASES}: make fewer cases, or raise the cap with "
@@ -185,11 +205,13 @@ def test_max_cases_refuses_a_huge_range_before_making_it(tmp_path):
     )
 
 
-def test_max_cases_refuses_a_large_sample_before_drawing_it():
+def test_max_cases_refuses_a_large_sample_before_drawing_it(monkeypatch):
     spec = {"method": "random", "n": 10**7, "seed": 1, "ranges": {"n": {"min": 0, "max": 1}}}
-    t0 = time.perf_counter()
-    msg = _error(make_study, {"sample": spec})
-    assert time.perf_counter() - t0 < 0.5
+    with monkeypatch.context() as m:  # no point is drawn
+        m.setattr(study_module, "unit_sample", _never("the sampler"))
+        m.setattr(np.random, "default_rng", _never("np.random.default_rng"))
+        m.setattr(study_module, "_expand", _never("the expansion"))
+        msg = _error(_study, {"sample": spec})
     assert msg == (
         f"study: the study makes 10000000 cases (sample.n = 10000000), more than max_cases = "
         f"{MAX_CASES}: make fewer cases, or raise the cap with max_cases: 10000000 in the "
@@ -199,20 +221,28 @@ def test_max_cases_refuses_a_large_sample_before_drawing_it():
 
 def test_max_cases_can_be_lowered_and_raised():
     sweep = {"n": [0, 0.5, 1], "opening": [0.045, 0.087]}
-    assert _error(make_study, {"sweep": sweep, "max_cases": 5}) == (
+    assert _error(_study, {"sweep": sweep, "max_cases": 5}) == (
         "study: the study makes 6 cases (product 3 n x 2 opening), more than max_cases = 5: "
         "make fewer cases, or raise the cap with max_cases: 6 in the study file"
     )
-    assert len(make_study({"sweep": sweep, "max_cases": 6}).cases) == 6
+    assert len(_study({"sweep": sweep, "max_cases": 6}).cases) == 6
     zipped = {"sweep": sweep | {"opening": [0.045, 0.087, 0.128]}, "combine": "zip"}
-    assert "(zip of 3 values)" in _error(make_study, {**zipped, "max_cases": 2})
+    assert "(zip of 3 values)" in _error(_study, {**zipped, "max_cases": 2})
 
 
-@pytest.mark.parametrize("value", [0, -1, 1.5, True, "many"])
-def test_max_cases_must_be_a_positive_integer(value):
-    assert _error(make_study, {"sweep": {"n": [0, 1]}, "max_cases": value}) == (
-        f"study: max_cases: value {value!r} is not allowed: must be an integer >= 1 "
-        f"(default {MAX_CASES})"
+@pytest.mark.parametrize(
+    ("value", "rule"),
+    [
+        (0, "must be >= 1"),
+        (-1, "must be >= 1"),
+        (1.5, "must be an integer"),
+        (True, "must be an integer"),
+        ("many", "must be an integer"),
+    ],
+)
+def test_max_cases_must_be_a_positive_integer(value, rule):
+    assert _error(_study, {"sweep": {"n": [0, 1]}, "max_cases": value}) == (
+        f"study: key 'max_cases': value {value!r} is not allowed: {rule}"
     )
 
 
@@ -397,9 +427,8 @@ def test_sweep_on_two_ranks_refuses_a_bad_file_with_one_line(tmp_path, content, 
     from _sweeputil import chaints
 
     path = _write(tmp_path / "bad.yaml", content)
-    t0 = time.perf_counter()
-    r = chaints("sweep", path, ranks=2, timeout=120)
+    r = chaints("sweep", path, ranks=2)  # both ranks end: no rank waits for the other
     assert r.returncode == 2, r.stdout + r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"chaints: error: {path}: {line}"), r.stderr
-    assert time.perf_counter() - t0 < 60
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]  # nothing ran

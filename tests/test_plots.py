@@ -1312,7 +1312,7 @@ def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3)
     data = {"track": "track.csv", "fit": FIT_PARAMETERS}
     if sigma is not None:
         data["sigma"] = sigma
-    spec = fitspec.make_fit(data, base_dir=folder)
+    spec = fitspec.FitFile.parse(data, base_dir=folder).spec()
     m = len(t) * len(track.components)
     rng = np.random.default_rng(1)
     history = []

@@ -14,7 +14,7 @@ from scipy.stats import qmc
 
 from chaints.errors import InputError
 from chaints.schema.quantities import PARAMETERS
-from chaints.schema.study import from_definition, load_study, make_study, sample_values
+from chaints.schema.study import StudyFile, from_definition, load_study, sample_values
 from chaints.store.dataset import build, merge
 from chaints.store.folder import case_attrs, case_path, read_study, write_study_file
 from chaints.store.status import study_status
@@ -34,7 +34,7 @@ METHODS = ("lhs", "sobol", "halton", "random")
 
 def sampled(method="lhs", n=64, seed=1, ranges=None, base=None, **extra):
     spec = {"method": method, "n": n, "seed": seed, "ranges": ranges or RANGES, **extra}
-    return make_study({"base": base or {"n_elements": 40}, "sample": spec})
+    return StudyFile.parse({"base": base or {"n_elements": 40}, "sample": spec}).expand()
 
 
 def unit(study, key) -> np.ndarray:
@@ -139,70 +139,107 @@ def test_rounding_to_equal_cases_is_an_error():
 SPEC = "sample: {method: lhs, n: 4, seed: 1, ranges: {n: {min: 0, max: 1}}}\n"
 BAD = {
     "with_sweep": (SPEC + "sweep: {n: [1]}\n", "sweep and sample are exclusive"),
-    "with_combine": (SPEC + "combine: zip\n", "combine: value 'zip' is not allowed with sample"),
-    "not_a_mapping": ("sample: lhs\n", "sample: value 'lhs' is not allowed: must be a mapping"),
+    "with_combine": (
+        SPEC + "combine: zip\n",
+        "key 'combine': value 'zip' is not allowed: a sample is one case per point",
+    ),
+    "not_a_mapping": (
+        "sample: lhs\n",
+        "key 'sample': value 'lhs' is not allowed: must be a mapping",
+    ),
     "unknown_key": (
         "sample: {method: lhs, n: 4, seed: 1, ranges: {n: {min: 0, max: 1}}, m: 2}\n",
-        "sample: unknown key 'm'; allowed keys: method, n, seed, scramble, ranges",
+        "key 'sample.m': unknown key (value 2); allowed keys: method, n, seed, scramble, ranges",
     ),
     "no_seed": ("sample: {method: lhs, n: 4, ranges: {n: {min: 0, max: 1}}}\n", "missing 'seed'"),
     "bad_method": (
         SPEC.replace("lhs", "grid"),
-        "sample.method: value 'grid' is not allowed: must be one of lhs, sobol, halton, random",
+        "key 'sample.method': value 'grid' is not allowed: "
+        "must be one of 'lhs', 'sobol', 'halton' or 'random'",
     ),
-    "n_zero": (SPEC.replace("n: 4", "n: 0"), "sample.n: value 0 is not allowed"),
-    "n_float": (SPEC.replace("n: 4", "n: 4.0"), "sample.n: value 4.0 is not allowed"),
+    "n_zero": (
+        SPEC.replace("n: 4", "n: 0"),
+        "key 'sample.n': value 0 is not allowed: must be >= 1",
+    ),
+    "n_float": (
+        SPEC.replace("n: 4", "n: 4.0"),
+        "key 'sample.n': value 4.0 is not allowed: must be an integer",
+    ),
     "sobol_not_power_of_2": (
         SPEC.replace("lhs", "sobol").replace("n: 4", "n: 100"),
-        "sample.n: value 100 is not allowed for sobol: must be a power of 2 (e.g. 64 or 128",
+        "key 'sample.n': value 100 is not allowed: sobol needs a power of 2 (e.g. 64 or 128",
     ),
-    "seed_negative": (SPEC.replace("seed: 1", "seed: -1"), "sample.seed: value -1"),
-    "seed_text": (SPEC.replace("seed: 1", "seed: one"), "sample.seed: value 'one'"),
+    "seed_negative": (
+        SPEC.replace("seed: 1", "seed: -1"),
+        "key 'sample.seed': value -1 is not allowed: must be >= 0",
+    ),
+    "seed_text": (
+        SPEC.replace("seed: 1", "seed: one"),
+        "key 'sample.seed': value 'one' is not allowed: must be an integer",
+    ),
     "scramble_text": (
         SPEC.replace("seed: 1", "seed: 1, scramble: maybe"),
-        "sample.scramble: value 'maybe' is not allowed: must be true or false",
+        "key 'sample.scramble': value 'maybe' is not allowed: must be true or false",
     ),
     "scramble_random": (
         SPEC.replace("lhs", "random").replace("seed: 1", "seed: 1, scramble: true"),
-        "sample.scramble: not allowed with method random",
+        "key 'sample.scramble': value True is not allowed: method random does not scramble",
     ),
-    "ranges_empty": (SPEC.replace("{n: {min: 0, max: 1}}", "{}"), "sample.ranges: value {}"),
+    "ranges_empty": (
+        SPEC.replace("{n: {min: 0, max: 1}}", "{}"),
+        "key 'sample.ranges': value {} is not allowed: must be a mapping of case keys",
+    ),
     "unknown_case_key": (
         SPEC.replace("{n: {", "{nn: {"),
-        "sample.ranges: unknown case key 'nn'; allowed (numeric keys): length,",
+        "key 'sample.ranges.nn': unknown key (value {'min': 0, 'max': 1}); allowed keys: length,",
     ),
     "text_key": (
         SPEC.replace("{n: {min: 0, max: 1}}", "{axial_law: {min: 0, max: 1}}"),
-        "sample.ranges: key 'axial_law' cannot be sampled (not a number)",
+        "key 'sample.ranges.axial_law': value {'min': 0, 'max': 1} is not allowed: "
+        "cannot be sampled (not a number)",
     ),
     "ts_type": (
         SPEC.replace("{n: {min: 0, max: 1}}", "{ts_type: {min: 0, max: 1}}"),
-        "key 'ts_type' cannot be sampled",
+        "key 'sample.ranges.ts_type': value {'min': 0, 'max': 1} is not allowed: cannot be sampled",
     ),
-    "petsc": (SPEC.replace("{n: {min: 0, max: 1}}", "{petsc: {min: 0, max: 1}}"), "'petsc'"),
+    "petsc": (
+        SPEC.replace("{n: {min: 0, max: 1}}", "{petsc: {min: 0, max: 1}}"),
+        "key 'sample.ranges.petsc': value {'min': 0, 'max': 1} is not allowed: cannot be sampled",
+    ),
     "range_list": (
         SPEC.replace("{n: {min: 0, max: 1}}", "{n: [0, 1]}"),
-        "sample.ranges.n: value [0, 1] is not allowed: must be {min, max}",
+        "key 'sample.ranges.n': value [0, 1] is not allowed: "
+        "must be a mapping with keys min, max, log",
     ),
     "range_bad_key": (
         SPEC.replace("max: 1}", "max: 1, num: 3}"),
-        "sample.ranges.n: unknown range key 'num'; allowed: min, max, log",
+        "key 'sample.ranges.n.num': unknown key (value 3); allowed keys: min, max, log",
     ),
-    "range_no_max": (SPEC.replace(", max: 1", ""), "sample.ranges.n: range {'min': 0} is missing"),
-    "range_text": (SPEC.replace("max: 1", "max: one"), "sample.ranges.n.max: value 'one'"),
+    "range_no_max": (
+        SPEC.replace(", max: 1", ""),
+        "key 'sample.ranges.n': value {'min': 0} is not allowed: missing 'max'",
+    ),
+    "range_text": (
+        SPEC.replace("max: 1", "max: one"),
+        "key 'sample.ranges.n.max': value 'one' is not allowed: must be a finite number",
+    ),
     "min_not_below_max": (
         SPEC.replace("min: 0, max: 1", "min: 1, max: 1"),
-        "sample.ranges.n: range {'min': 1, 'max': 1} is not allowed: needs min < max",
+        "key 'sample.ranges.n': value {'min': 1, 'max': 1} is not allowed: needs min < max",
     ),
-    "log_text": (SPEC.replace("max: 1}", "max: 1, log: yes please}"), "sample.ranges.n.log"),
+    "log_text": (
+        SPEC.replace("max: 1}", "max: 1, log: yes please}"),
+        "key 'sample.ranges.n.log': value 'yes please' is not allowed: must be true or false",
+    ),
     "log_non_positive": (
         SPEC.replace("max: 1}", "max: 1, log: true}"),
-        "sample.ranges.n: range {'min': 0, 'max': 1, 'log': True} is not allowed: "
+        "key 'sample.ranges.n': value {'min': 0, 'max': 1, 'log': True} is not allowed: "
         "log: true needs min > 0",
     ),
     "integer_key_float_bound": (
         SPEC.replace("{n: {min: 0, max: 1}}", "{n_elements: {min: 8.5, max: 20}}"),
-        "sample.ranges.n_elements.min: value 8.5 is not allowed: n_elements is an integer key",
+        "key 'sample.ranges.n_elements.min': value 8.5 is not allowed: "
+        "n_elements is an integer key",
     ),
     "case_out_of_range": (
         SPEC.replace("max: 1}", "max: 2}"),
@@ -250,7 +287,9 @@ def synthetic_sample(tmp_path_factory):
             },
         },
     }
-    study = make_study(data, base_dir=folder, name="smp", text="synthetic sampled study\n")
+    study = StudyFile.parse(
+        data, base_dir=folder, name="smp", text="synthetic sampled study\n"
+    ).expand()
     study.output.mkdir()
     for sc in study.cases:
         if sc.index != 5:

@@ -11,18 +11,18 @@ from test_dataset import fake_case
 
 from chaints.cli import main
 from chaints.parallel.batchjob import end_time
-from chaints.schema.study import SECONDS_PER_COST, make_study
+from chaints.schema.study import SECONDS_PER_COST, StudyFile
 from chaints.store.status import format_status, study_status
 
 
 @pytest.fixture
 def study(tmp_path):
-    s = make_study(
+    s = StudyFile.parse(
         {"base": {"n_elements": 20}, "sweep": {"n": [0.5, 1.0], "opening": [0.045, 0.087, 0.128]}},
         base_dir=tmp_path,
         name="st",
         text="sweep: ...\n",
-    )
+    ).expand()
     s.output.mkdir()
     return s
 

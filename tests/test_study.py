@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from chaints.errors import InputError
-from chaints.schema.case import make_case
+from chaints.schema.case import Case
 from chaints.schema.study import (
+    StudyFile,
     case_hash,
     case_json,
     estimated_cost,
     from_definition,
     load_study,
-    make_study,
     parse_slice,
 )
 
@@ -23,11 +26,11 @@ from _sweeputil import chaints, write_study
 
 
 def test_product_expansion_order_and_coords(tmp_path):
-    s = make_study(
+    s = StudyFile.parse(
         {"base": {"n_elements": 20}, "sweep": {"n": [0, 0.5, 1], "opening": [0.045, 0.087]}},
         base_dir=tmp_path,
         name="s",
-    )
+    ).expand()
     assert s.dims == ("n", "opening") and s.shape == (3, 2)
     assert len(s.cases) == 6
     # resolved values: n is a float key, so 0 -> 0.0
@@ -41,7 +44,7 @@ def test_product_expansion_order_and_coords(tmp_path):
 
 
 def test_zip_and_ranges(tmp_path):
-    s = make_study(
+    s = StudyFile.parse(
         {
             "sweep": {
                 "opening": {"start": 0.02, "stop": 0.2, "num": 3},
@@ -50,16 +53,20 @@ def test_zip_and_ranges(tmp_path):
             "combine": "zip",
         },
         base_dir=tmp_path,
-    )
+    ).expand()
     assert s.dims == ("case",) and s.shape == (3,)
     assert s.sweep["opening"] == pytest.approx([0.02, 0.11, 0.2])
     assert s.sweep["k_d"] == pytest.approx([1e4, 1e5, 1e6])
     assert [c.sweep_index for c in s.cases] == [(0,), (1,), (2,)]
-    ints = make_study({"sweep": {"n_elements": {"start": 25, "stop": 400, "num": 5, "log": True}}})
+    ints = StudyFile.parse(
+        {"sweep": {"n_elements": {"start": 25, "stop": 400, "num": 5, "log": True}}}
+    ).expand()
     assert ints.sweep["n_elements"] == [25, 50, 100, 200, 400]
     assert all(isinstance(v, int) for v in ints.sweep["n_elements"])
     # an integer key that may be null rounds too (it was taken for a float key)
-    ref = make_study({"sweep": {"reference_elements": {"start": 10, "stop": 100, "num": 3}}})
+    ref = StudyFile.parse(
+        {"sweep": {"reference_elements": {"start": 10, "stop": 100, "num": 3}}}
+    ).expand()
     assert ref.sweep["reference_elements"] == [10, 55, 100]
 
 
@@ -90,25 +97,27 @@ def test_metadata_key(tmp_path):
 def test_case_hash_is_sha256_of_resolved_case():
     import hashlib
 
-    a = make_case({"n": 1})
-    b = make_case({"n": 1.0, "k_contact": 9.21e5})  # k_contact resolved to k_c: same case
+    a = Case.parse({"n": 1})
+    b = Case.parse({"n": 1.0, "k_contact": 9.21e5})  # k_contact resolved to k_c: same case
     assert case_hash(a) == case_hash(b)
     assert case_hash(a) == hashlib.sha256(case_json(a).encode()).hexdigest()[:12]
     assert json.loads(case_json(a)) == a.resolved()
-    assert case_hash(make_case({"n": 0.5})) != case_hash(a)
+    assert case_hash(Case.parse({"n": 0.5})) != case_hash(a)
 
 
 def test_cost_model_orders_expensive_first():
-    cheap = make_case({"n_elements": 25, "n": 1})
-    assert estimated_cost(make_case({"n_elements": 400})) > estimated_cost(cheap)
-    assert estimated_cost(make_case({"n_elements": 25, "n": 0})) > estimated_cost(cheap)
-    assert estimated_cost(make_case({"n_elements": 25, "t_end": 1.4})) > estimated_cost(
-        make_case({"n_elements": 25, "t_end": 0.7})
+    cheap = Case.parse({"n_elements": 25, "n": 1})
+    assert estimated_cost(Case.parse({"n_elements": 400})) > estimated_cost(cheap)
+    assert estimated_cost(Case.parse({"n_elements": 25, "n": 0})) > estimated_cost(cheap)
+    assert estimated_cost(Case.parse({"n_elements": 25, "t_end": 1.4})) > estimated_cost(
+        Case.parse({"n_elements": 25, "t_end": 0.7})
     )
 
 
 def test_slices_partition_the_study():
-    s = make_study({"sweep": {"n": [0, 0.25, 0.5, 0.75, 1], "n_elements": [25, 50, 100]}})
+    s = StudyFile.parse(
+        {"sweep": {"n": [0, 0.25, 0.5, 0.75, 1], "n_elements": [25, 50, 100]}}
+    ).expand()
     for m in (1, 2, 3, 7):
         parts = [s.slice(k, m) for k in range(1, m + 1)]
         idx = sorted(c.index for p in parts for c in p)
@@ -123,17 +132,23 @@ def test_slices_partition_the_study():
 
 BAD = {
     "not_a_mapping": ("- n: 1\n", "expected a mapping"),
-    "unknown_top_key": ("sweep: {n: [1]}\nsweeps: {n: [1]}\n", "unknown key 'sweeps'"),
+    "unknown_top_key": ("sweep: {n: [1]}\nsweeps: {n: [1]}\n", "key 'sweeps': unknown key"),
     "no_sweep": ("base: {n: 1}\n", "sweep"),
     "empty_sweep": ("sweep: {}\n", "sweep"),
-    "unknown_case_key": ("sweep: {nn: [1]}\n", "unknown case key 'nn'"),
-    "empty_list": ("sweep: {n: []}\n", "sweep.n: value []"),
+    "unknown_case_key": ("sweep: {nn: [1]}\n", "key 'sweep.nn': unknown key"),
+    "empty_list": ("sweep: {n: []}\n", "key 'sweep.n': value []"),
     "range_without_num": ("sweep: {n: {start: 0, stop: 1}}\n", "missing 'num'"),
-    "range_num_zero": ("sweep: {n: {start: 0, stop: 1, num: 0}}\n", "num: value 0"),
-    "range_num_float": ("sweep: {n: {start: 0, stop: 1, num: 2.5}}\n", "num: value 2.5"),
+    "range_num_zero": (
+        "sweep: {n: {start: 0, stop: 1, num: 0}}\n",
+        "key 'sweep.n.num': value 0 is not allowed: must be >= 1",
+    ),
+    "range_num_float": (
+        "sweep: {n: {start: 0, stop: 1, num: 2.5}}\n",
+        "key 'sweep.n.num': value 2.5 is not allowed: must be an integer",
+    ),
     "range_bad_key": (
         "sweep: {n: {start: 0, stop: 1, num: 3, step: 1}}\n",
-        "unknown range key 'step'",
+        "key 'sweep.n.step': unknown key (value 1); allowed keys: start, stop, num, log",
     ),
     "log_non_positive": (
         "sweep: {k_d: {start: 0, stop: 1e6, num: 3, log: true}}\n",
@@ -146,32 +161,36 @@ BAD = {
     "wrong_type": ("sweep: {n_elements: [20, 2.5]}\n", "key 'n_elements': value 2.5"),
     "nested_value": ("sweep: {n: [[0, 1]]}\n", "sweep values must be numbers or strings"),
     "null_value": ("sweep: {max_wall: [null, 10]}\n", "value None is not allowed"),
-    "bad_combine": ("sweep: {n: [1]}\ncombine: cartesian\n", "combine: value 'cartesian'"),
+    "bad_combine": ("sweep: {n: [1]}\ncombine: cartesian\n", "key 'combine': value 'cartesian'"),
     "zip_unequal": ("sweep: {n: [0, 1], opening: [0.045]}\ncombine: zip\n", "equal length"),
     "duplicate_case": ("sweep: {n: [1, 1.0]}\n", "repeats case"),
-    "bad_base_value": ("base: {opening: 2.0}\nsweep: {n: [1]}\n", "opening: value 2.0"),
+    "bad_base_value": ("base: {opening: 2.0}\nsweep: {n: [1]}\n", "key 'base.opening': value 2.0"),
     "base_file_missing": ("base: nowhere.yaml\nsweep: {n: [1]}\n", "no such file"),
     "base_unknown_key": ("base: {lenght: 1}\nsweep: {n: [1]}\n", "unknown key"),
     "sweep_petsc": ("sweep: {petsc: [{a: 1}]}\n", "cannot be swept"),
     "range_on_text_key": ("sweep: {axial_law: {start: 0, stop: 1, num: 2}}\n", "text key"),
     "yaml_syntax": ("sweep: {n: [1, 2}\n", "YAML syntax error"),
+    "empty_file": ("# nothing\n", "empty study file: give sweep: (case keys to lists or ranges)"),
     "metadata_not_a_mapping": (
         "sweep: {n: [1]}\nmetadata: CC-BY-4.0\n",
-        "metadata: value 'CC-BY-4.0' is not allowed: must be a mapping of ACDD attributes",
+        "key 'metadata': value 'CC-BY-4.0' is not allowed: must be a mapping of ACDD attributes",
     ),
     "metadata_unknown_key": (
         "sweep: {n: [1]}\nmetadata: {licence: MIT}\n",
-        "metadata: unknown key 'licence' (value 'MIT'); allowed: summary, keywords,",
+        "key 'metadata.licence': unknown key (value 'MIT'); allowed keys: summary, keywords,",
     ),
     "metadata_not_text": (
         "sweep: {n: [1]}\nmetadata: {keywords: [chain, whip]}\n",
-        "metadata.keywords: value ['chain', 'whip'] is not allowed: must be non-empty text",
+        "key 'metadata.keywords': value ['chain', 'whip'] is not allowed: must be non-empty text",
     ),
     "metadata_reserved_key": (
         "sweep: {n: [1]}\nmetadata: {date_created: '2026-01-01'}\n",
-        "unknown key 'date_created'",
+        "key 'metadata.date_created': unknown key",
     ),
-    "geometry_per_case": ("base: {n_elements: 10}\nsweep: {gap: [0.001, 0.2]}\n", "gap: value 0.2"),
+    "geometry_per_case": (
+        "base: {n_elements: 10}\nsweep: {gap: [0.001, 0.2]}\n",
+        "key 'gap': value 0.2",
+    ),
 }
 
 
@@ -230,10 +249,51 @@ def test_bad_slice_exit_2(tmp_path):
     assert r.returncode == 2 and "--slice" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_shipped_studies_validate():
-    from pathlib import Path
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+#: what the sweeps store of each shipped study, as chaints 0.2.0 computed it before study
+#: files were pydantic models (git 0815e6a): the first 16 hex digits of the sha256 of the
+#: definition JSON (in every case file and study.json), the case hashes (the files' names),
+#: the estimated costs (slices) and the cases' places in the sweep, in expansion order
+STORED = {
+    "beadcount_sweep": "0f404f88a3b93e1f",
+    "n_sweep": "21228b8616a28465",
+    "opening_sweep": "840a3dfcb5ef609d",
+    "robustness": "d69886b489a12ff5",
+    "robustness_reference": "dceb409354ef719b",
+    "smoke": "767478214d9cfd8c",
+}
 
-    root = Path(__file__).resolve().parents[1] / "studies"
+
+def test_shipped_studies_store_what_they_stored_before():
+    studies = [
+        p
+        for p in STUDIES.glob("*.yaml")
+        if {"sweep", "sample"} & set(yaml.safe_load(p.read_text()))
+    ]
+    assert sorted(p.stem for p in studies) == sorted(STORED)
+    for p in studies:
+        s = load_study(p)
+        stored = [
+            s.definition_json(),
+            [c.hash for c in s.cases],
+            [c.cost.hex() for c in s.cases],
+            [list(c.sweep_index) for c in s.cases],
+        ]
+        assert hashlib.sha256(json.dumps(stored).encode()).hexdigest()[:16] == STORED[p.stem], p
+        again = from_definition(json.loads(s.definition_json()), output=s.output)
+        assert [c.hash for c in again.cases] == stored[1]
+    # the folder a sweep of smoke.yaml wrote before holds these files: it resumes
+    smoke = load_study(STUDIES / "smoke.yaml")
+    assert [c.filename for c in smoke.cases] == [
+        "case-8f054446a105.h5",
+        "case-df95941114f7.h5",
+        "case-e33f932f91d8.h5",
+        "case-e84bdc4f82ff.h5",
+    ]
+
+
+def test_shipped_studies_validate():
+    root = STUDIES
     n = load_study(root / "n_sweep.yaml")
     assert n.dims == ("n", "opening") and n.shape == (5, 3)
     assert n.sweep["opening"] == [0.045, 0.087, 0.128]

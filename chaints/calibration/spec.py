@@ -19,9 +19,10 @@ The track is in the model's frame (:mod:`chaints.calibration.track`). Its CSV ma
 ``#`` comment lines and other columns (a frame number, say), which are
 ignored. The case's ``t_end`` is set to cover the window for every
 ``t_offset`` in its bounds, and ``stop_after_fall`` is dropped. Everything is
-checked before anything runs; every error is one :class:`InputError` line
-naming the key, the value and what is allowed. Relative paths are taken
-from the fit file's folder.
+checked before anything runs (:class:`FitFile`, a pydantic model); every error
+is one :class:`~chaints.errors.InputError` line naming the key, the value and
+what is allowed (:mod:`chaints.schema.inputs`). Relative paths are taken from
+the fit file's folder.
 """
 
 from __future__ import annotations
@@ -32,22 +33,29 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import (
+    BeforeValidator,
+    Field,
+    PlainValidator,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
 
-from .._util.yamlfile import read_yaml_text
 from ..errors import InputError
-from ..schema.case import Case, make_case
+from ..schema.case import Case
+from ..schema.inputs import InputModel, describe, nested, refuse, unknown
 from ..schema.quantities import MODEL_KEYS
-from ..schema.study import base_mapping, is_number, key_kind, output_folder, parse_range
+from ..schema.study import InputFile, Range, is_number, key_kind
 from .track import Track
 
-FIT_KEYS = ("title", "base", "track", "fit", "window", "sigma", "t_offset", "design", "output")
 OFFSET = "t_offset"
 #: the case keys a fit may vary: the model's real-valued parameters
 FITTABLE = tuple(k for k in MODEL_KEYS if key_kind(k) == "float")
-DESIGN_KEYS = ("n", "seed")
 #: Latin-hypercube points per fitted parameter when ``design: n`` is not given (at least
 #: 8): with 2 per parameter, a fit of c_d, n and t_offset started in a wrong valley (n = 0)
 DESIGN_PER_PARAMETER = 4
@@ -55,7 +63,17 @@ DESIGN_PER_PARAMETER = 4
 
 @dataclass(frozen=True)
 class Parameter:
-    """One fitted parameter: its bounds, mapped onto [0, 1] (linearly, or linearly in log)."""
+    """One fitted parameter: its bounds, mapped onto [0, 1] (linearly, or linearly in log).
+
+    Attributes
+    ----------
+    name
+        A real-valued model key, or ``t_offset``.
+    min, max
+        The bounds.
+    log
+        Map them linearly in log (``min > 0``).
+    """
 
     name: str
     min: float
@@ -81,7 +99,30 @@ class Parameter:
 
 @dataclass(frozen=True)
 class FitSpec:
-    """A validated fit file (see the module doc)."""
+    """A validated fit file (see the module doc), as the fit runs it (:meth:`FitFile.spec`).
+
+    Attributes
+    ----------
+    name, title, source, text
+        The fit file's stem, title (default: the stem), path and text.
+    base
+        The case the fitted values are set on (``t_end`` covering the window for
+        every ``t_offset`` in its bounds, no ``stop_after_fall``).
+    track
+        The frames inside the window.
+    parameters
+        The fitted parameters, in the file's order.
+    window
+        Film times fitted (s).
+    sigma
+        Position noise (m); None: estimated from the residuals.
+    t_offset
+        The film's time of the release, when it is not fitted (s).
+    design_n, design_seed
+        The Latin hypercube the fit starts from.
+    output
+        The output folder.
+    """
 
     name: str
     title: str
@@ -197,170 +238,186 @@ def write_track(path: str | Path, track: Track, comment: str = "") -> Path:
     return path
 
 
-def load_fit(path: str | Path, output: str | Path | None = None) -> FitSpec:
-    """Read and validate a fit file and its track (nothing runs)."""
-    path = Path(path)
-    data, text = read_yaml_text(path)
-    return make_fit(
-        data, source=str(path), base_dir=path.parent, name=path.stem, text=text, output=output
-    )
+def _track(value: Any, info: ValidationInfo) -> Track:
+    """A fit file's ``track:``, the CSV file's path (from ``base_dir``), read."""
+    if not isinstance(value, str):
+        raise refuse("must be a CSV file's path")
+    # an InputError is a ValueError: its line (the CSV's path and what is wrong) is passed on
+    return read_track(Path((info.context or {}).get("base_dir", ".")) / value)
 
 
-def make_fit(
-    data: Any,
-    *,
-    source: str = "fit",
-    base_dir: str | Path = ".",
-    name: str = "fit",
-    text: str = "",
-    output: str | Path | None = None,
-) -> FitSpec:
-    """Validate a fit mapping (see the module doc) into a :class:`FitSpec`."""
-    src, base_dir = source, Path(base_dir)
-    _check_keys(src, data, FIT_KEYS)
-    for key in ("track", "fit"):
-        if key not in data:
-            raise InputError(
-                f"{src}: missing '{key}': a fit file needs track (the CSV) and fit "
-                "(the parameters with their bounds)"
-            )
-    title = data.get("title", name)
-    if not isinstance(title, str):
-        raise InputError(f"{src}: title: value {title!r} is not allowed: must be text")
-    base = base_mapping(src, data.get("base"), base_dir)
-
-    if not isinstance(data["track"], str):
-        raise InputError(
-            f"{src}: track: value {data['track']!r} is not allowed: must be a CSV file's path"
+def _fit_keys(value: Any) -> Any:
+    """A fit file's ``fit:`` maps real-valued model keys (or t_offset) to their bounds."""
+    if not isinstance(value, Mapping) or not value:
+        raise refuse(
+            "must map parameters to {min, max[, log]}, "
+            "e.g. fit: {c_d: {min: 1.0e-5, max: 1.0e-3, log: true}}"
         )
-    try:
-        track = read_track(base_dir / data["track"])
-    except InputError as err:
-        raise InputError(f"{src}: track: {err}") from None
-
-    parameters = _parameters(src, data["fit"])
-    names = [p.name for p in parameters]
-    t_offset = data.get(OFFSET, 0.0)
-    if OFFSET in data and OFFSET in names:
-        raise InputError(
-            f"{src}: t_offset: give it either as a fixed value (t_offset: ...) or under fit "
-            "with bounds, not both"
-        )
-    if not is_number(t_offset) or not math.isfinite(t_offset):
-        raise InputError(f"{src}: t_offset: value {t_offset!r} is not allowed: must be a number")
-
-    window = data.get("window", [float(track.t[0]), float(track.t[-1])])
-    if (
-        not isinstance(window, list)
-        or len(window) != 2
-        or not all(is_number(w) and math.isfinite(w) for w in window)
-        or not window[0] < window[1]
-    ):
-        raise InputError(
-            f"{src}: window: value {window!r} is not allowed: must be [start, end] in s, "
-            "start < end"
-        )
-    inside = track.window(*window)
-    need = len(parameters) + 1
-    if len(inside) * len(inside.components) < need:
-        raise InputError(
-            f"{src}: window: {window!r} holds {len(inside)} frame(s) of the track "
-            f"({track.t[0]:.6g} to {track.t[-1]:.6g} s): a fit of {len(parameters)} "
-            f"parameter(s) needs at least {need} residuals"
-        )
-
-    sigma = data.get("sigma")
-    if sigma is not None and (not is_number(sigma) or not math.isfinite(sigma) or sigma <= 0):
-        raise InputError(
-            f"{src}: sigma: value {sigma!r} is not allowed: must be a position noise in m, > 0"
-        )
-
-    design_n, design_seed = _design(src, data.get("design"), len(parameters))
-
-    offsets = [t_offset]
-    if OFFSET in names:
-        p = parameters[names.index(OFFSET)]
-        offsets = [p.min, p.max]
-    # frames up to the latest model time the window asks for (one frame past it)
-    t_end = float(window[1]) - min(offsets)
-    if t_end <= 0:
-        raise InputError(
-            f"{src}: window: {window!r} ends before the release (t_offset "
-            f"{max(offsets):.6g} s): nothing to fit"
-        )
-    base = make_case(
-        {**base, "t_end": t_end + 1.0 / base.get("fps", Case.model_fields["fps"].default)},
-        source=f"{src}: base",
-    )
-    base = base.replace(stop_after_fall=None)
-    for p in parameters:  # the corners of the box must be valid cases
-        if p.name == OFFSET:
-            continue
-        for bound in ("min", "max"):
-            try:
-                base.replace(**{p.name: getattr(p, bound)})
-            except InputError as err:
-                raise InputError(
-                    f"{src}: fit.{p.name}.{bound}: value {getattr(p, bound)!r} gives an "
-                    f"invalid case: {str(err).split(': ', 1)[-1]}"
-                ) from None
-
-    out = output_folder(src, data.get("output", name), base_dir, output)
-    return FitSpec(
-        name=name,
-        title=title,
-        source=src,
-        text=text,
-        base=base,
-        track=inside,
-        parameters=tuple(parameters),
-        window=(float(window[0]), float(window[1])),
-        sigma=None if sigma is None else float(sigma),
-        t_offset=float(t_offset),
-        design_n=design_n,
-        design_seed=design_seed,
-        output=out,
-    )
-
-
-def _parameters(src: str, spec: Any) -> list[Parameter]:
-    allowed = ", ".join((*FITTABLE, OFFSET))
-    if not isinstance(spec, Mapping) or not spec:
-        raise InputError(
-            f"{src}: fit: value {spec!r} is not allowed: must map parameters to "
-            "{min, max[, log]}, e.g. fit: {c_d: {min: 1.0e-5, max: 1.0e-3, log: true}}"
-        )
-    out = []
-    for key, bounds in spec.items():
-        if key not in FITTABLE and key != OFFSET:
-            why = "not a real-valued model key" if key in Case.model_fields else "unknown key"
-            raise InputError(f"{src}: fit: '{key}': {why}; allowed: {allowed}")
-        r = parse_range(f"{src}: fit.{key}", bounds, key=key)
-        out.append(Parameter(key, float(r["min"]), float(r["max"]), r["log"]))
-    return out
-
-
-def _check_keys(where: str, data: Any, allowed: Sequence[str]) -> None:
-    """``data`` is a mapping of ``allowed`` keys only."""
-    if not isinstance(data, Mapping):
-        raise InputError(
-            f"{where}: value {data!r} is not allowed: must be a mapping with keys "
-            + ", ".join(allowed)
-        )
-    for key in data:
+    allowed = (*FITTABLE, OFFSET)
+    for key, bounds in value.items():
         if key not in allowed:
-            raise InputError(f"{where}: unknown key '{key}'; allowed keys: {', '.join(allowed)}")
+            why = "not a real-valued model key" if key in Case.model_fields else "unknown key"
+            raise unknown(key, bounds, allowed, why)
+    return dict(value)
 
 
-def _design(src: str, spec: Any, k: int) -> tuple[int, int]:
-    spec = {} if spec is None else spec
-    _check_keys(f"{src}: design", spec, DESIGN_KEYS)
-    n = spec.get("n", max(8, DESIGN_PER_PARAMETER * k))
-    seed = spec.get("seed", 0)
-    for key, v in (("n", n), ("seed", seed)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < (1 if key == "n" else 0):
-            raise InputError(
-                f"{src}: design.{key}: value {v!r} is not allowed: must be an integer "
-                + (">= 1" if key == "n" else ">= 0")
+def _window(value: Any) -> list[float]:
+    """A fit file's ``window:``: [start, end] in s, finite, start < end."""
+    if (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(is_number(w) and math.isfinite(w) for w in value)
+        and value[0] < value[1]
+    ):
+        return value
+    raise refuse("must be [start, end] in s, start < end")
+
+
+class Design(InputModel):
+    """The Latin hypercube a fit starts from: ``n`` points drawn with ``seed``.
+
+    ``n`` defaults to max(8, :data:`DESIGN_PER_PARAMETER` k) for k fitted parameters.
+    """
+
+    n: int = Field(default=8, ge=1)  # when not given: FitFile.spec
+    seed: int = Field(default=0, ge=0)
+
+
+class FitFile(InputFile):
+    """A fit file (see the module doc), validated with its track; :meth:`spec` is what runs.
+
+    Besides each key's type and rule: ``t_offset`` is fixed or fitted, not
+    both; the window holds more residuals than there are parameters and ends
+    after the release; the base case covers the window; and every corner of
+    the box (each fitted key at its min and at its max) is a valid case.
+
+    Raises
+    ------
+    InputError
+        From :meth:`~chaints.schema.inputs.InputModel.read` and
+        :meth:`~chaints.schema.inputs.InputModel.parse`: the first error in one line,
+        e.g. ``f.yaml: key 'fit.n.max': value 1.5 is not allowed: it gives an invalid
+        case: key 'n': value 1.5 is not allowed: must be <= 1.0``.
+    """
+
+    kind: ClassVar[str] = "fit"
+    needs: ClassVar[str] = (
+        "a fit file needs track (the CSV) and fit (the parameters with their bounds)"
+    )
+
+    track: Annotated[Track, PlainValidator(_track)]
+    fit: Annotated[dict[str, Range], BeforeValidator(_fit_keys)]
+    window: Annotated[list[float], PlainValidator(_window)] = Field(default_factory=list)
+    sigma: float | None = Field(None, gt=0)  # the position noise, m; None: estimated
+    t_offset: float = 0.0
+    design: Design = Design()
+
+    # what the validation made of it
+    _case: Case = PrivateAttr()
+    _parameters: tuple[Parameter, ...] = PrivateAttr()
+    _inside: Track = PrivateAttr()
+    _window: tuple[float, float] = PrivateAttr()
+
+    @model_validator(mode="after")
+    def _runs(self) -> FitFile:
+        params = tuple(Parameter(k, float(r.min), float(r.max), r.log) for k, r in self.fit.items())
+        if OFFSET in self.fit and OFFSET in self.model_fields_set:
+            raise refuse(
+                "it is fitted too (fit: t_offset): give it either as a fixed value or under "
+                "fit with bounds, not both",
+                key=OFFSET,
+                value=self.t_offset,
             )
-    return n, seed
+        track = self.track
+        window = self.window or [float(track.t[0]), float(track.t[-1])]
+        inside = track.window(*window)
+        need = len(params) + 1
+        if len(inside) * len(inside.components) < need:
+            raise refuse(
+                f"it holds {len(inside)} frame(s) of the track ({track.t[0]:.6g} to "
+                f"{track.t[-1]:.6g} s): a fit of {len(params)} parameter(s) needs at least "
+                f"{need} residuals",
+                key="window",
+                value=window,
+            )
+        offsets = [self.t_offset]
+        if OFFSET in self.fit:
+            fitted = next(p for p in params if p.name == OFFSET)
+            offsets = [fitted.min, fitted.max]
+        # frames up to the latest model time the window asks for (one frame past it)
+        t_end = float(window[1]) - min(offsets)
+        if t_end <= 0:
+            raise refuse(
+                f"it ends before the release (t_offset {max(offsets):.6g} s): nothing to fit",
+                key="window",
+                value=window,
+            )
+        fps = self.base.get("fps", Case.model_fields["fps"].default)
+        base = nested(Case, {**self.base, "t_end": t_end + 1.0 / fps}, key="base")
+        base = base.replace(stop_after_fall=None)
+        for p in params:  # the corners of the box must be valid cases
+            if p.name == OFFSET:
+                continue
+            for bound in ("min", "max"):
+                value = getattr(p, bound)
+                try:
+                    Case.model_validate({**base.model_dump(), p.name: value})
+                except ValidationError as err:
+                    raise refuse(
+                        f"it gives an invalid case: {describe(err, Case)}",
+                        key=f"fit.{p.name}.{bound}",
+                        value=value,
+                    ) from None
+        self._case, self._parameters, self._inside = base, params, inside
+        self._window = (float(window[0]), float(window[1]))
+        return self
+
+    def spec(self) -> FitSpec:
+        """The fit as it runs.
+
+        Returns
+        -------
+        FitSpec
+            Named, titled and placed as the validation context says.
+        """
+        k = len(self._parameters)
+        given = self.design.model_fields_set
+        return FitSpec(
+            name=self._name,
+            title=self._title,
+            source=self._source,
+            text=self._text,
+            base=self._case,
+            track=self._inside,
+            parameters=self._parameters,
+            window=self._window,
+            sigma=self.sigma,
+            t_offset=self.t_offset,
+            design_n=self.design.n if "n" in given else max(8, DESIGN_PER_PARAMETER * k),
+            design_seed=self.design.seed,
+            output=self._output,
+        )
+
+
+def load_fit(path: str | Path, output: str | Path | None = None) -> FitSpec:
+    """Read and validate a fit file and its track (nothing runs).
+
+    Parameters
+    ----------
+    path
+        The fit file (YAML, see the module doc); its relative paths (the track,
+        a base case file, the output folder) are taken from its folder.
+    output
+        The output folder, instead of the file's ``output:``.
+
+    Returns
+    -------
+    FitSpec
+        The fit, with the track inside its window.
+
+    Raises
+    ------
+    InputError
+        Anything wrong with the file or its track, in one line starting with the path.
+    """
+    return FitFile.read(path, output=output).spec()

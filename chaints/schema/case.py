@@ -3,7 +3,8 @@
 A case file is a flat YAML mapping of these keys; omitted keys take the
 defaults below (paper Table 2 where it gives a value, our choice otherwise:
 docs/model.md, "Parameters"). Units are in :data:`chaints.schema.quantities.PARAMETERS`.
-Every error names the key, the value and what is allowed.
+Every error is one line naming the key, the value and what is allowed
+(:mod:`chaints.schema.inputs`).
 """
 
 from __future__ import annotations
@@ -11,13 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, PlainValidator, model_validator
 
-from .._util.yamlfile import read_yaml
-from ..errors import InputError
+from .inputs import InputModel, refuse
 from .quantities import MODEL_KEYS
 
 #: a frame at k / fps is written while k / fps <= t_end (1 + FRAME_TOLERANCE) (solver.recorder)
@@ -33,11 +33,20 @@ VELOCITY_ATOL_FLOOR = 1e-8
 SCALED_BY_S = ("k_c", "k_contact", "c_c")
 #: ... and by 1 / s
 SCALED_BY_INVERSE_S = ("gap", "v_ref", "omega_ref", "c_air")
-#: what an empty case file is told
-EMPTY_CASE = "empty case file: give at least one key, e.g. opening: 0.045"
 
 
-class Case(BaseModel):
+def _petsc_value(value: Any) -> str | int | float | bool:
+    """A value of the ``petsc:`` mapping, as given: text, an integer, a finite number, a bool."""
+    if isinstance(value, (str, int)) or (isinstance(value, float) and math.isfinite(value)):
+        return value  # bool is an int
+    raise refuse("must be text, an integer, a finite number or true/false")
+
+
+#: a PETSc option's value (one rule for every type it may have)
+PetscValue = Annotated[str | int | float | bool, PlainValidator(_petsc_value)]
+
+
+class Case(InputModel):
     """One simulation: the model's parameters (paper Table 2, docs/model.md), solver settings.
 
     Solver defaults were chosen by measurement on T2 (benchmarks/README.md):
@@ -51,10 +60,23 @@ class Case(BaseModel):
     than LSODA at the same tolerances, in half of BDF2's steps. BDF5 is not A-stable:
     for a chain without dissipation (k_d = c_d = 0) it must resolve the axial
     vibrations; ``petsc: {ts_bdf_order: 2}`` damps them instead.
+
+    Every key is optional (the defaults below); the model is strict, frozen,
+    refuses unknown keys and ``.inf``/``.nan`` (:class:`~chaints.schema.inputs.InputModel`).
+    :meth:`~chaints.schema.inputs.InputModel.parse` validates a mapping,
+    :func:`load_case` a file, :meth:`replace` a changed copy; ``Case(**values)``
+    raises pydantic's ``ValidationError`` instead of the one-line
+    :class:`~chaints.errors.InputError`.
+
+    Raises
+    ------
+    InputError
+        From ``parse``, ``read`` and ``replace``: the first bad key, its value and what is
+        allowed, e.g. ``case: key 'n': value 1.5 is not allowed: must be <= 1``.
     """
 
-    # allow_inf_nan=False: .inf and .nan are refused for every float key (and petsc: values)
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
+    kind: ClassVar[str] = "case"
+    needs: ClassVar[str] = "give at least one key, e.g. opening: 0.045"
 
     length: float = Field(1.512, gt=0)
     mass: float = Field(0.031, gt=0)
@@ -86,28 +108,32 @@ class Case(BaseModel):
     )
     max_steps: int = Field(500000, gt=0)
     max_wall: float | None = Field(None, gt=0)
-    petsc: dict[str, str | int | float | bool] = Field(default_factory=dict)
+    petsc: dict[str, PetscValue] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _geometry(self) -> Case:
         if not self.opening < self.length:
-            raise ValueError(
-                f"opening: value {self.opening!r} is not allowed: "
-                f"must be in (0, length) = (0, {self.length!r}) m"
+            raise refuse(
+                f"must be in (0, length) = (0, {self.length!r}) m",
+                key="opening",
+                value=self.opening,
             )
         frames = math.floor(self.t_end * (1 + FRAME_TOLERANCE) * self.fps) + 1
         if frames > MAX_FRAMES:
-            raise ValueError(
-                f"fps: value {self.fps!r} is not allowed: with t_end {self.t_end!r} s it makes "
-                f"{frames} frames, more than {MAX_FRAMES}: lower fps or t_end"
+            raise refuse(
+                f"with t_end {self.t_end!r} s it makes {frames} frames, more than {MAX_FRAMES}: "
+                "lower fps or t_end",
+                key="fps",
+                value=self.fps,
             )
         ref = self.reference_elements or self.n_elements
         l0 = self.length / ref
         if not self.gap < l0:
-            raise ValueError(
-                f"gap: value {self.gap!r} is not allowed: must be in "
-                f"[0, l0) = [0, {l0:.6g}) m with l0 = length / "
-                + ("reference_elements" if self.reference_elements else "n_elements")
+            raise refuse(
+                f"must be in [0, l0) = [0, {l0:.6g}) m with l0 = length / "
+                + ("reference_elements" if self.reference_elements else "n_elements"),
+                key="gap",
+                value=self.gap,
             )
         return self
 
@@ -161,8 +187,25 @@ class Case(BaseModel):
         return max(self.atol if atol is None else atol, VELOCITY_ATOL_FLOOR)
 
     def replace(self, **changes: Any) -> Case:
-        """This case with ``changes`` applied, validated like a case file (errors: InputError)."""
-        return make_case({**self.model_dump(), **changes}, source="Case.replace")
+        """This case with ``changes`` applied, validated like a case file.
+
+        Parameters
+        ----------
+        **changes
+            Case keys and their new values.
+
+        Returns
+        -------
+        Case
+            A new case; this one is unchanged.
+
+        Raises
+        ------
+        InputError
+            A change that makes no valid case: ``Case.replace: key 'n': value 2 is not
+            allowed: must be <= 1``.
+        """
+        return Case.parse({**self.model_dump(), **changes}, source="Case.replace")
 
     def frame_times(self) -> np.ndarray:
         """The frame times k / fps, k = 0, 1, ..., K, of a run that reaches ``t_end``.
@@ -187,63 +230,25 @@ class Case(BaseModel):
         return math.sqrt(2.0 * self.length / self.g)
 
 
-def _describe(err: Mapping[str, Any]) -> str:
-    """One line for one pydantic error: key, value, what is allowed."""
-    loc = ".".join(str(x) for x in err["loc"])
-    kind = err["type"]
-    value = err.get("input")
-    ctx = err.get("ctx") or {}
-    if err["loc"][:1] == ("petsc",) and len(err["loc"]) >= 2:
-        # a value of the petsc: mapping fails every member of its union: one rule for all
-        loc = f"petsc.{err['loc'][1]}"
-        return (
-            f"key '{loc}': value {value!r} is not allowed: must be text, an integer, "
-            "a finite number or true/false"
-        )
-    if kind == "finite_number":
-        finite = "must be a finite number (not .inf or .nan)"
-        return f"key '{loc}': value {value!r} is not allowed: {finite}"
-    if kind == "extra_forbidden":
-        return f"key '{loc}': unknown key (value {value!r}); allowed keys: " + ", ".join(
-            Case.model_fields
-        )
-    if kind == "value_error":
-        # our own validators already say key, value and the rule
-        return str(ctx.get("error", err["msg"]))
-    bounds = {
-        "greater_than": "> {gt}",
-        "greater_than_equal": ">= {ge}",
-        "less_than": "< {lt}",
-        "less_than_equal": "<= {le}",
-    }
-    if kind in bounds:
-        allowed = "must be " + bounds[kind].format(**ctx)
-    elif kind == "literal_error":
-        allowed = "must be one of " + str(ctx.get("expected"))
-    else:
-        allowed = err["msg"][0].lower() + err["msg"][1:]
-    return f"key '{loc}': value {value!r} is not allowed: {allowed}"
-
-
-def make_case(values: Mapping[str, Any], source: str = "case") -> Case:
-    """Validate a mapping into a :class:`Case`; errors become one-line :class:`InputError`."""
-    if not isinstance(values, Mapping):
-        raise InputError(
-            f"{source}: expected a mapping of keys to values, got {type(values).__name__}"
-        )
-    try:
-        return Case(**values)
-    except ValidationError as err:
-        raise InputError(f"{source}: {_describe(err.errors()[0])}") from None
-
-
 def load_case(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Case:
-    """Read and validate a case file; ``overrides`` win over the file's keys."""
-    values = read_yaml(path)
-    if values is None or (isinstance(values, Mapping) and not values):
-        raise InputError(f"{path}: {EMPTY_CASE}")
-    if not isinstance(values, Mapping):
-        raise InputError(
-            f"{path}: expected a mapping of keys to values, got {type(values).__name__}"
-        )
-    return make_case({**values, **(overrides or {})}, source=str(path))
+    """Read and validate a case file (a flat YAML mapping of case keys).
+
+    Parameters
+    ----------
+    path
+        The case file.
+    overrides
+        Case keys that win over the file's.
+
+    Returns
+    -------
+    Case
+        The validated case.
+
+    Raises
+    ------
+    InputError
+        A file that cannot be read, is not YAML, is empty or holds a bad key or
+        value: one line starting with the path.
+    """
+    return Case.read(path, overrides=overrides)

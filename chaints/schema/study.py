@@ -29,9 +29,11 @@ A sample expands like ``combine: zip``: one case per point, one ``case``
 dimension (:func:`sample_values`).
 
 Relative paths (``base`` as a file, ``output``) are taken from the study
-file's folder. Everything is validated before anything runs: every error is
-one :class:`~chaints.schema.case.InputError` line naming the key, the value and
-what is allowed. Each expanded case is a validated :class:`~chaints.schema.case.Case`.
+file's folder. Everything is validated before anything runs (:class:`StudyFile`,
+a pydantic model; :func:`load_study` reads, validates and expands a file): every
+error is one :class:`~chaints.errors.InputError` line naming the key, the value
+and what is allowed (:mod:`chaints.schema.inputs`). Each expanded case is a
+validated :class:`~chaints.schema.case.Case`.
 
 A case is named by a hash of its resolved parameters (:func:`case_hash`),
 so its file ``case-<12 hex>.h5`` does not depend on the study it came from
@@ -50,15 +52,26 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import NoneType, UnionType
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Annotated, Any, ClassVar, Literal, Union, get_args, get_origin
 
 import numpy as np
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Discriminator,
+    Field,
+    PlainValidator,
+    PrivateAttr,
+    Tag,
+    ValidationInfo,
+    model_validator,
+)
 
-from .._util.yamlfile import read_yaml, read_yaml_text
+from .._util.yamlfile import read_yaml
 from ..errors import InputError
-from .case import Case, make_case
+from .case import Case
+from .inputs import InputModel, nested, refuse, unknown
 
-STUDY_KEYS = ("title", "base", "sweep", "sample", "combine", "output", "metadata", "max_cases")
 #: most cases a study may expand into unless its file raises ``max_cases:``; checked before
 #: anything is expanded (a 10^7-case product took minutes and gigabytes to expand)
 MAX_CASES = 10**6
@@ -90,12 +103,8 @@ METADATA_KEYS = (
     "product_version",
     "processing_level",
 )
-COMBINE = ("product", "zip")
-RANGE_KEYS = ("start", "stop", "num", "log")
+#: case keys that cannot be swept nor sampled (a mapping of solver options)
 NOT_SWEEPABLE = ("petsc",)
-SAMPLE_KEYS = ("method", "n", "seed", "scramble", "ranges")
-SAMPLE_METHODS = ("lhs", "sobol", "halton", "random")
-SAMPLE_RANGE_KEYS = ("min", "max", "log")
 #: significant digits of a sampled float value (the case hashes then do not hang on the
 #: last bits of exp and log on one machine or another)
 SAMPLE_DIGITS = 12
@@ -147,7 +156,23 @@ def seconds_per_cost(samples: list[tuple[float, float]], quantile: float = 0.5) 
 
 @dataclass(frozen=True)
 class StudyCase:
-    """One case of a study: its place in the sweep and its validated parameters."""
+    """One case of a study: its place in the sweep and its validated parameters.
+
+    Attributes
+    ----------
+    index
+        Flat position in the expansion (C order for a product).
+    sweep_index
+        Position along each dimension of the dataset (zip, sample: one).
+    coords
+        Swept key -> its resolved value in this case.
+    case
+        The validated case (the base with the swept values).
+    hash
+        :func:`case_hash` of ``case``: names its file.
+    cost
+        :func:`estimated_cost` of ``case``.
+    """
 
     index: int  # flat position in the expansion (C order)
     sweep_index: tuple[int, ...]  # position along each dimension (zip: one)
@@ -158,9 +183,11 @@ class StudyCase:
 
     @property
     def filename(self) -> str:
+        """The case file's name, ``case-<hash>.h5``."""
         return f"case-{self.hash}.h5"
 
     def label(self) -> str:
+        """``key=value`` of each swept key, for messages and progress lines."""
         return " ".join(f"{k}={_fmt(v)}" for k, v in self.coords.items())
 
 
@@ -170,7 +197,36 @@ def _fmt(v: Any) -> str:
 
 @dataclass
 class Study:
-    """A validated study: base values, sweep lists (resolved), combination, output folder."""
+    """A validated study: base values, sweep lists (resolved), combination, output folder.
+
+    Made by :func:`load_study` (:meth:`StudyFile.expand`) from a study file, or by
+    :func:`from_definition` from what a folder stores.
+
+    Attributes
+    ----------
+    name
+        The study's name (the file's stem): the dataset's and the folder's default name.
+    title
+        Free text (default: the name).
+    base
+        The base case mapping, as given (a base file read).
+    sweep
+        Swept key -> its resolved values, in file order (zip, sample: one per case).
+    combine
+        "product" or "zip" (a sample: "zip").
+    output
+        The output folder.
+    text
+        The study file's text.
+    source
+        What error lines start with (the file's path).
+    cases
+        Every case, in expansion order.
+    metadata
+        ACDD attributes the file gives the dataset.
+    sample
+        The validated ``sample:`` of a sampled study (method, n, seed, scramble, ranges).
+    """
 
     name: str
     title: str
@@ -253,7 +309,7 @@ def parse_slice(text: str) -> tuple[int, int]:
     return k, m
 
 
-# ---------------------------------------------------------------- validation
+# ---------------------------------------------------------------- the study file
 
 
 def key_kind(key: str) -> str:
@@ -269,361 +325,453 @@ def key_kind(key: str) -> str:
 
 
 def is_number(v: Any) -> bool:
+    """An int or a float, not a bool."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _values(src: str, key: str, spec: Any, max_cases: int = MAX_CASES) -> list[Any]:
-    """The values of one swept key, from a list or a ``{start, stop, num[, log]}`` range."""
-    where = f"{src}: sweep.{key}"
-    if isinstance(spec, list):
-        if not spec:
-            raise InputError(f"{where}: value [] is not allowed: give at least one value")
-        for v in spec:
-            if v is None or isinstance(v, (list, dict, bool)):
-                raise InputError(
-                    f"{where}: value {v!r} is not allowed: sweep values must be numbers or strings"
-                )
-        return list(spec)
-    if isinstance(spec, Mapping):
-        extra = [k for k in spec if k not in RANGE_KEYS]
-        if extra:
-            raise InputError(
-                f"{where}: unknown range key '{extra[0]}'; allowed: start, stop, num, log"
-            )
-        for k in ("start", "stop", "num"):
-            if k not in spec:
-                raise InputError(
-                    f"{where}: range {dict(spec)!r} is missing '{k}': "
-                    "a range is {start, stop, num} with optional log: true"
-                )
-        start, stop, num, log = spec["start"], spec["stop"], spec["num"], spec.get("log", False)
-        for k, v in (("start", start), ("stop", stop)):
-            if not is_number(v) or not math.isfinite(v):
-                raise InputError(
-                    f"{where}.{k}: value {v!r} is not allowed: must be a finite number"
-                )
-        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-            raise InputError(f"{where}.num: value {num!r} is not allowed: must be an integer >= 1")
-        _check_count(src, max_cases, num, f"sweep.{key}.num = {num}")
-        if not isinstance(log, bool):
-            raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
-        if key_kind(key) == "str":
-            raise InputError(f"{where}: a range is not allowed for a text key: give a list")
-        if log:
-            if start <= 0 or stop <= 0:
-                raise InputError(
-                    f"{where}: range {dict(spec)!r} is not allowed: log: true needs "
-                    "start > 0 and stop > 0"
-                )
-            vals = np.geomspace(start, stop, num)
+#: the case keys a sweep may vary, and those a sample may (the numeric ones)
+SWEEPABLE = tuple(k for k in Case.model_fields if k not in NOT_SWEEPABLE)
+SAMPLEABLE = tuple(k for k in SWEEPABLE if key_kind(k) != "str")
+SWEEP_RULE = (
+    "must be a mapping of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]} "
+    "(or give sample: for a sampled design)"
+)
+SWEEP_VALUES_RULE = "give a list of values or {start, stop, num} (with optional log: true)"
+
+
+def _finite(value: Any) -> Any:
+    """A finite number, as given: an integer bound stays an integer in the study's definition."""
+    if is_number(value) and math.isfinite(value):
+        return value
+    raise refuse("must be a finite number")
+
+
+#: a finite int or float, kept as given
+Number = Annotated[float, PlainValidator(_finite)]
+
+
+def _case_mapping(value: Any, info: ValidationInfo) -> dict[str, Any]:
+    """A file's ``base:`` as given (a case file's path read from base_dir), checked as a case."""
+    if value is None:
+        return {}
+    if isinstance(value, str):
+        path = Path((info.context or {}).get("base_dir", ".")) / value
+        value = read_yaml(path)  # an InputError is a ValueError: its line is passed on
+        if value is None:
+            return {}
+        if not isinstance(value, Mapping):
+            raise ValueError(f"{path}: expected a mapping of case keys, got {type(value).__name__}")
+    elif not isinstance(value, Mapping):
+        raise refuse("must be a case mapping or the path of a case file")
+    nested(Case, value)
+    return dict(value)
+
+
+def _folder(value: Any) -> str | Path:
+    if isinstance(value, (str, Path)) and str(value):
+        return value
+    raise refuse("must be a folder path")
+
+
+#: a case mapping, kept as given so that the file's own keys still apply over it
+CaseMapping = Annotated[dict[str, Any], PlainValidator(_case_mapping)]
+#: an output folder's path (from ``base_dir``)
+Folder = Annotated[str, PlainValidator(_folder)]
+
+
+class InputFile(InputModel):
+    """What study and fit files share: ``title``, ``base``, ``output``, and where they were read.
+
+    The validation context (:meth:`~chaints.schema.inputs.InputModel.read` fills
+    it from the path) gives ``source`` (what messages start with), ``name`` (the
+    default title and output folder), ``text`` (the file's text, kept with the
+    results), ``base_dir`` (relative paths are taken from it; default ``.``) and
+    ``output`` (a folder that overrides the file's, e.g. from the command line).
+    """
+
+    title: str = ""  # default: the name
+    base: CaseMapping = Field(default_factory=dict)
+    output: Folder = ""  # default: the name
+
+    _source: str = PrivateAttr("")
+    _name: str = PrivateAttr("")
+    _text: str = PrivateAttr("")
+    _title: str = PrivateAttr("")
+    _output: Path = PrivateAttr(Path())
+
+    @model_validator(mode="after")
+    def _whence(self, info: ValidationInfo) -> InputFile:
+        ctx = info.context or {}
+        given = self.model_fields_set
+        self._source = ctx.get("source", self.kind)
+        self._name = ctx.get("name", self.kind)
+        self._text = ctx.get("text", "")
+        self._title = self.title if "title" in given else self._name
+        if ctx.get("output") is not None:
+            self._output = Path(ctx["output"])
         else:
-            vals = np.linspace(start, stop, num)
-        if key_kind(key) == "int":
-            out = [int(round(v)) for v in vals]
-            if len(set(out)) != len(out):
-                raise InputError(
-                    f"{where}: range {dict(spec)!r} is not allowed: rounding to "
-                    f"integers gives repeated values {out}"
-                )
-            return out
-        return [float(v) for v in vals]
-    raise InputError(
-        f"{where}: value {spec!r} is not allowed: give a list of values or "
-        "{start, stop, num} (with optional log: true)"
+            folder = self.output if "output" in given else self._name
+            self._output = Path(ctx.get("base_dir", ".")) / folder
+        return self
+
+
+class SweepRange(InputModel):
+    """A swept key's ``{start, stop, num[, log]}``: ``num`` values from start to stop.
+
+    Evenly spaced (``numpy.linspace``), or evenly in log with ``log: true``
+    (``numpy.geomspace``, start and stop > 0); an integer key's values are rounded.
+    """
+
+    needs: ClassVar[str] = "a range is {start, stop, num} with optional log: true"
+
+    start: Number
+    stop: Number
+    num: int = Field(ge=1)
+    log: bool = False
+
+    @model_validator(mode="after")
+    def _positive(self) -> SweepRange:
+        if self.log and (self.start <= 0 or self.stop <= 0):
+            raise refuse("log: true needs start > 0 and stop > 0")
+        return self
+
+    def given(self) -> dict[str, Any]:
+        """The range as given."""
+        return {k: getattr(self, k) for k in type(self).model_fields if k in self.model_fields_set}
+
+
+def _range_values(key: str, r: SweepRange) -> list[Any]:
+    """The values of ``r`` for the case key ``key`` (rounded for an integer key)."""
+    vals = np.geomspace(r.start, r.stop, r.num) if r.log else np.linspace(r.start, r.stop, r.num)
+    if key_kind(key) == "int":
+        out = [int(round(v)) for v in vals]
+        if len(set(out)) != len(out):
+            raise refuse(
+                f"rounding to integers gives repeated values {out}",
+                key=f"sweep.{key}",
+                value=r.given(),
+            )
+        return out
+    return [float(v) for v in vals]
+
+
+def _value_list(values: list[Any]) -> list[Any]:
+    if not values:
+        raise refuse("give at least one value")
+    for v in values:
+        if v is None or isinstance(v, (list, dict, bool)):
+            raise refuse("sweep values must be numbers or strings", value=v)
+    return values
+
+
+def _values_kind(value: Any) -> str | None:
+    """Which a swept key's values are: a "list", a "range" (a mapping), or neither (None)."""
+    if isinstance(value, list):
+        return "list"
+    return "range" if isinstance(value, Mapping) else None
+
+
+#: a swept key's values: a list, or a range
+SweepValues = Annotated[
+    Annotated[list[Any], AfterValidator(_value_list), Tag("list")]
+    | Annotated[SweepRange, Tag("range")],
+    Discriminator(
+        _values_kind,
+        custom_error_type="refused",
+        custom_error_message=SWEEP_VALUES_RULE,
+        custom_error_context={"rule": SWEEP_VALUES_RULE, "key": ()},
+    ),
+]
+
+
+def _sweep_keys(value: Any) -> Any:
+    """The sweep is a mapping of sweepable case keys."""
+    if not isinstance(value, Mapping) or not value:
+        raise refuse(SWEEP_RULE)
+    for key, spec in value.items():
+        if key not in Case.model_fields:
+            raise unknown(key, spec, SWEEPABLE)
+        if key in NOT_SWEEPABLE:
+            raise refuse(
+                "cannot be swept (a mapping of solver options); sweep ts_type, rtol, atol or "
+                "give PETSc options on the command line",
+                key=key,
+                value=spec,
+            )
+    return dict(value)
+
+
+def _no_text_ranges(sweep: dict[str, Any]) -> dict[str, Any]:
+    for key, spec in sweep.items():
+        if isinstance(spec, SweepRange) and key_kind(key) == "str":
+            raise refuse(
+                "a range is not allowed for a text key: give a list", key=key, value=spec.given()
+            )
+    return sweep
+
+
+#: a study's ``sweep:``: case key -> a list or a range, in file order
+Sweep = Annotated[
+    dict[str, SweepValues], BeforeValidator(_sweep_keys), AfterValidator(_no_text_ranges)
+]
+
+
+class Range(InputModel):
+    """A ``{min, max[, log]}`` range: a sample's (``sample: ranges``) or a fit's (``fit:``).
+
+    ``log: true`` means linear in log (min > 0). The bounds are kept as given.
+    """
+
+    needs: ClassVar[str] = "a range is {min, max} with optional log: true"
+
+    min: Number
+    max: Number
+    log: bool = False
+
+    @model_validator(mode="after")
+    def _order(self) -> Range:
+        if not self.min < self.max:
+            raise refuse("needs min < max")
+        if self.log and self.min <= 0:
+            raise refuse("log: true needs min > 0")
+        return self
+
+
+def _sample_keys(value: Any) -> Any:
+    """A sample's ranges map numeric case keys."""
+    if not isinstance(value, Mapping) or not value:
+        raise refuse(
+            "must be a mapping of case keys to {min, max} (with optional log: true), "
+            "e.g. ranges: {n: {min: 0, max: 1}}"
+        )
+    for key, r in value.items():
+        if key not in Case.model_fields:
+            raise unknown(key, r, SAMPLEABLE)
+        if key not in SAMPLEABLE:
+            why = (
+                "(a mapping of solver options)"
+                if key in NOT_SWEEPABLE
+                else f"(not a number): sweep {key} with a list instead"
+            )
+            raise refuse(
+                f"cannot be sampled {why}; numeric keys: " + ", ".join(SAMPLEABLE),
+                key=key,
+                value=r,
+            )
+    return dict(value)
+
+
+class Sample(InputModel):
+    """A sampled design (``sample:``): ``n`` points of ``method`` in the box of ``ranges``.
+
+    The ``seed`` makes a rerun draw the same points (:func:`sample_values`);
+    ``scramble`` (default true) applies to lhs, sobol and halton. An integer
+    key's range needs integer bounds; sobol needs n a power of 2.
+    """
+
+    needs: ClassVar[str] = (
+        "a sample needs method, n, seed and ranges (the seed makes a rerun give the same cases)"
     )
+
+    method: Literal["lhs", "sobol", "halton", "random"]
+    n: int = Field(ge=1)
+    seed: int = Field(ge=0)
+    scramble: bool = True
+    ranges: Annotated[dict[str, Range], BeforeValidator(_sample_keys)]
+
+    @model_validator(mode="after")
+    def _rules(self) -> Sample:
+        n = self.n
+        if self.method == "sobol" and n & (n - 1):
+            lo = 1 << (n.bit_length() - 1)
+            raise refuse(
+                f"sobol needs a power of 2 (e.g. {lo} or {2 * lo}; its balance needs it); "
+                "halton, lhs and random take any n",
+                key="n",
+                value=n,
+            )
+        if self.method == "random" and "scramble" in self.model_fields_set:
+            raise refuse(
+                "method random does not scramble (scramble applies to lhs, sobol and halton)",
+                key="scramble",
+                value=self.scramble,
+            )
+        for key, r in self.ranges.items():
+            for bound in ("min", "max"):
+                v = getattr(r, bound)
+                if key_kind(key) == "int" and not isinstance(v, int):
+                    raise refuse(
+                        f"{key} is an integer key, give an integer",
+                        key=f"ranges.{key}.{bound}",
+                        value=v,
+                    )
+        return self
+
+    def spec(self) -> dict[str, Any]:
+        """The sample as :attr:`Study.sample` keeps it: method, n, seed, scramble, ranges."""
+        ranges = {k: {"min": r.min, "max": r.max, "log": r.log} for k, r in self.ranges.items()}
+        return {
+            "method": self.method,
+            "n": self.n,
+            "seed": self.seed,
+            "scramble": self.scramble,
+            "ranges": ranges,
+        }
+
+
+def _metadata(value: Any) -> dict[str, str]:
+    """A study's ``metadata:``: ACDD attribute names of :data:`METADATA_KEYS` to text."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise refuse(
+            "must be a mapping of ACDD attributes to text, e.g. metadata: {license: CC-BY-4.0}"
+        )
+    for key, text in value.items():
+        if key not in METADATA_KEYS:
+            raise unknown(key, text, METADATA_KEYS)
+        if not isinstance(text, str) or not text.strip():
+            raise refuse("must be non-empty text", key=key, value=text)
+    return dict(value)
+
+
+class StudyFile(InputFile):
+    """A study file (see the module doc), validated; :meth:`expand` makes its :class:`Study`.
+
+    Everything but the cases themselves is checked here, in this order: each
+    key's type and rule, then sweep xor sample, the number of cases against
+    ``max_cases`` (before any value is made or point drawn: a range's ``num``,
+    the zip's length or the product's size, the sample's ``n``), the lists a
+    zip combines (equal lengths), an integer range's rounding (no repeats).
+
+    Raises
+    ------
+    InputError
+        From :meth:`~chaints.schema.inputs.InputModel.read` and
+        :meth:`~chaints.schema.inputs.InputModel.parse`: the first error in one line,
+        e.g. ``s.yaml: key 'sweep.n.num': value 0 is not allowed: must be >= 1``.
+    """
+
+    kind: ClassVar[str] = "study"
+    needs: ClassVar[str] = "give sweep: (case keys to lists or ranges) or sample: (a design)"
+
+    sweep: Sweep = Field(default_factory=dict)
+    sample: Sample | None = None
+    combine: Literal["product", "zip"] = "product"
+    metadata: Annotated[dict[str, str], PlainValidator(_metadata)] = Field(default_factory=dict)
+    max_cases: int = Field(MAX_CASES, ge=1)
+
+    _values: dict[str, list[Any]] = PrivateAttr(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _cases(self) -> StudyFile:
+        given = self.model_fields_set
+        if "sample" in given:
+            if "sweep" in given:
+                raise ValueError(
+                    "sweep and sample are exclusive: give sweep (a grid or a zip of lists) "
+                    "or sample (a sampled design), not both"
+                )
+            if "combine" in given:
+                raise refuse(
+                    "a sample is one case per point (one 'case' dimension, like zip): "
+                    "remove combine",
+                    key="combine",
+                    value=self.combine,
+                )
+            if self.sample is None:
+                rule = "must be a mapping with keys " + ", ".join(Sample.model_fields)
+                raise refuse(rule, key="sample", value=None)
+            self._count(self.sample.n, f"sample.n = {self.sample.n}")
+            self._values = sample_values(self.sample.spec())
+            return self
+        if "sweep" not in given:
+            raise refuse(SWEEP_RULE, key="sweep", value=None)
+        for key, spec in self.sweep.items():
+            if isinstance(spec, SweepRange):
+                self._count(spec.num, f"sweep.{key}.num = {spec.num}")
+        values = {
+            key: _range_values(key, spec) if isinstance(spec, SweepRange) else list(spec)
+            for key, spec in self.sweep.items()
+        }
+        if self.combine == "zip":
+            lengths = {k: len(v) for k, v in values.items()}
+            if len(set(lengths.values())) > 1:
+                raise refuse(
+                    "zip needs lists of equal length, and these are "
+                    + ", ".join(f"{k}: {n}" for k, n in lengths.items()),
+                    key="combine",
+                    value=self.combine,
+                )
+            n = len(next(iter(values.values())))
+            self._count(n, f"zip of {n} values")
+        else:
+            n = math.prod(len(v) for v in values.values())
+            self._count(n, "product " + " x ".join(f"{len(v)} {k}" for k, v in values.items()))
+        self._values = values
+        return self
+
+    def _count(self, n: int, how: str) -> None:
+        """Refuse ``n`` cases (made as ``how`` says) above ``max_cases``."""
+        if n > self.max_cases:
+            raise ValueError(
+                f"the study makes {n} cases ({how}), more than max_cases = {self.max_cases}: "
+                f"make fewer cases, or raise the cap with max_cases: {n} in the study file"
+            )
+
+    def expand(self) -> Study:
+        """The study with its cases, each a validated :class:`~chaints.schema.case.Case`.
+
+        Returns
+        -------
+        Study
+            Named, titled and placed as the validation context says.
+
+        Raises
+        ------
+        InputError
+            A case of the sweep or sample that is not a valid case (the base with its
+            values, named), or that repeats another one.
+        """
+        sample = None if self.sample is None else self.sample.spec()
+        study = Study(
+            name=self._name,
+            title=self._title,
+            base=dict(self.base),
+            sweep={},
+            combine="zip" if sample is not None else self.combine,
+            output=self._output,
+            text=self._text,
+            source=self._source,
+            metadata=dict(self.metadata),
+            sample=sample,
+        )
+        _expand(study, self._values)
+        return study
 
 
 def load_study(path: str | Path, output: str | Path | None = None) -> Study:
-    """Read and validate a study file and expand it into cases (nothing runs)."""
-    path = Path(path)
-    data, text = read_yaml_text(path)
-    return make_study(
-        data, source=str(path), base_dir=path.parent, name=path.stem, text=text, output=output
-    )
+    """Read and validate a study file and expand it into cases (nothing runs).
 
+    Parameters
+    ----------
+    path
+        The study file (YAML, see the module doc); its relative paths are taken
+        from its folder, and its name is the study's.
+    output
+        The output folder, instead of the file's ``output:``.
 
-def make_study(
-    data: Any,
-    *,
-    source: str = "study",
-    base_dir: str | Path = ".",
-    name: str = "study",
-    text: str = "",
-    output: str | Path | None = None,
-) -> Study:
-    """Validate a study mapping (see the module doc) into a :class:`Study` with its cases."""
-    src = source
-    base_dir = Path(base_dir)
-    if not isinstance(data, Mapping):
-        raise InputError(
-            f"{src}: expected a mapping with keys {', '.join(STUDY_KEYS)}, "
-            f"got {type(data).__name__}"
-        )
-    for key in data:
-        if key not in STUDY_KEYS:
-            raise InputError(f"{src}: unknown key '{key}'; allowed keys: {', '.join(STUDY_KEYS)}")
-    title = data.get("title", name)
-    if not isinstance(title, str):
-        raise InputError(f"{src}: title: value {title!r} is not allowed: must be text")
+    Returns
+    -------
+    Study
+        The study and its cases.
 
-    base = base_mapping(src, data.get("base"), base_dir)
-    max_cases = _max_cases(src, data.get("max_cases", MAX_CASES))
-
-    sample = None
-    if "sample" in data:
-        if "sweep" in data:
-            raise InputError(
-                f"{src}: sweep and sample are exclusive: give sweep (a grid or a zip "
-                "of lists) or sample (a sampled design), not both"
-            )
-        if "combine" in data:
-            raise InputError(
-                f"{src}: combine: value {data['combine']!r} is not allowed with sample: "
-                "a sample is one case per point (one 'case' dimension, like zip); "
-                "remove combine"
-            )
-        sample = _sample_spec(src, data["sample"])
-        _check_count(src, max_cases, sample["n"], f"sample.n = {sample['n']}")
-        raw = sample_values(sample)
-        combine = "zip"
-    else:
-        raw = _sweep_values(src, data.get("sweep"), max_cases)
-        combine = data.get("combine", "product")
-    if combine not in COMBINE:
-        raise InputError(
-            f"{src}: combine: value {combine!r} is not allowed: must be one of "
-            + ", ".join(COMBINE)
-        )
-    if combine == "zip":
-        lengths = {k: len(v) for k, v in raw.items()}
-        if len(set(lengths.values())) > 1:
-            raise InputError(
-                f"{src}: combine: zip needs lists of equal length, got "
-                + ", ".join(f"{k}: {n}" for k, n in lengths.items())
-            )
-        n = len(next(iter(raw.values())))
-        _check_count(src, max_cases, n, f"zip of {n} values")
-    else:
-        n = math.prod(len(v) for v in raw.values())
-        _check_count(
-            src, max_cases, n, "product " + " x ".join(f"{len(v)} {k}" for k, v in raw.items())
-        )
-
-    metadata = _metadata(src, data.get("metadata"))
-
-    out = output_folder(src, data.get("output", name), base_dir, output)
-
-    study = Study(
-        name=name,
-        title=title,
-        base=base,
-        sweep={},
-        combine=combine,
-        output=out,
-        text=text,
-        source=src,
-        metadata=metadata,
-        sample=sample,
-    )
-    _expand(study, raw)
-    return study
-
-
-def _max_cases(src: str, value: Any) -> int:
-    """The study's ``max_cases:`` (default :data:`MAX_CASES`): an integer >= 1."""
-    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-        raise InputError(
-            f"{src}: max_cases: value {value!r} is not allowed: must be an integer >= 1 "
-            f"(default {MAX_CASES})"
-        )
-    return value
-
-
-def _check_count(src: str, max_cases: int, n: int, how: str) -> None:
-    """Refuse ``n`` cases (made as ``how`` says) above ``max_cases``, before any is expanded."""
-    if n > max_cases:
-        raise InputError(
-            f"{src}: the study makes {n} cases ({how}), more than max_cases = {max_cases}: "
-            f"make fewer cases, or raise the cap with max_cases: {n} in the study file"
-        )
-
-
-def output_folder(src: str, given: Any, base_dir: Path, override: str | Path | None) -> Path:
-    """A file's ``output:`` folder (from ``base_dir``), unless the command line's ``override``."""
-    if override is not None:
-        return Path(override)
-    if not isinstance(given, (str, Path)) or not str(given):
-        raise InputError(f"{src}: output: value {given!r} is not allowed: must be a folder path")
-    return base_dir / given
-
-
-def base_mapping(src: str, base: Any, base_dir: Path) -> dict[str, Any]:
-    """A file's ``base:`` (a case mapping, or a case file's path from ``base_dir``), validated.
-
-    Study files and fit files share it; the mapping is returned, not the case,
-    so that the file's own keys can still be applied over it.
+    Raises
+    ------
+    InputError
+        Anything wrong with the file or a case of it, in one line starting with the path.
     """
-    if base is None:
-        base = {}
-    if isinstance(base, str):
-        base_path = base_dir / base
-        try:
-            base = read_yaml(base_path)
-        except InputError as err:
-            raise InputError(f"{src}: base: {err}") from None
-        if base is None:
-            base = {}
-        if not isinstance(base, Mapping):
-            raise InputError(
-                f"{src}: base file {base_path}: expected a mapping of case keys, "
-                f"got {type(base).__name__}"
-            )
-    elif not isinstance(base, Mapping):
-        raise InputError(
-            f"{src}: base: value {base!r} is not allowed: must be a case mapping "
-            "or the path of a case file"
-        )
-    base = dict(base)
-    make_case(base, source=f"{src}: base")
-    return base
-
-
-def _sweep_values(src: str, spec: Any, max_cases: int = MAX_CASES) -> dict[str, list[Any]]:
-    """The study's ``sweep:``: case key -> its values (:func:`_values`), in file order.
-
-    A range's ``num`` above ``max_cases`` is refused before its values are made.
-    """
-    if not isinstance(spec, Mapping) or not spec:
-        raise InputError(
-            f"{src}: sweep: value {spec!r} is not allowed: must be a mapping "
-            "of case keys to lists or ranges, e.g. sweep: {n: [0, 0.5, 1]} "
-            "(or give sample: for a sampled design)"
-        )
-    for key in spec:
-        if key not in Case.model_fields:
-            raise InputError(
-                f"{src}: sweep: unknown case key '{key}'; allowed: "
-                + ", ".join(k for k in Case.model_fields if k not in NOT_SWEEPABLE)
-            )
-        if key in NOT_SWEEPABLE:
-            raise InputError(
-                f"{src}: sweep: key '{key}' cannot be swept (a mapping of solver "
-                "options); sweep ts_type, rtol, atol or give PETSc options on "
-                "the command line"
-            )
-    return {key: _values(src, key, v, max_cases) for key, v in spec.items()}
-
-
-def _sample_spec(src: str, spec: Any) -> dict[str, Any]:
-    """The study's ``sample:``, validated, with its defaults: method, n, seed, scramble, ranges."""
-    where = f"{src}: sample"
-    if not isinstance(spec, Mapping):
-        raise InputError(
-            f"{where}: value {spec!r} is not allowed: must be a mapping with keys "
-            + ", ".join(SAMPLE_KEYS)
-        )
-    for key in spec:
-        if key not in SAMPLE_KEYS:
-            raise InputError(
-                f"{where}: unknown key '{key}'; allowed keys: {', '.join(SAMPLE_KEYS)}"
-            )
-    for key in ("method", "n", "seed", "ranges"):
-        if key not in spec:
-            raise InputError(
-                f"{where}: missing '{key}': a sample needs method, n, seed and ranges "
-                "(the seed makes a rerun give the same cases)"
-            )
-    method, n, seed = spec["method"], spec["n"], spec["seed"]
-    if method not in SAMPLE_METHODS:
-        raise InputError(
-            f"{where}.method: value {method!r} is not allowed: must be one of "
-            + ", ".join(SAMPLE_METHODS)
-        )
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise InputError(f"{where}.n: value {n!r} is not allowed: must be an integer >= 1")
-    if method == "sobol" and n & (n - 1):
-        lo = 1 << (n.bit_length() - 1)
-        raise InputError(
-            f"{where}.n: value {n} is not allowed for sobol: must be a power of 2 "
-            f"(e.g. {lo} or {2 * lo}; its balance needs it); halton, lhs and random take any n"
-        )
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise InputError(f"{where}.seed: value {seed!r} is not allowed: must be an integer >= 0")
-    scramble = spec.get("scramble", True)
-    if not isinstance(scramble, bool):
-        raise InputError(
-            f"{where}.scramble: value {scramble!r} is not allowed: must be true or false"
-        )
-    if method == "random" and "scramble" in spec:
-        raise InputError(
-            f"{where}.scramble: not allowed with method random: scramble applies to "
-            "lhs, sobol and halton"
-        )
-    ranges = spec["ranges"]
-    if not isinstance(ranges, Mapping) or not ranges:
-        raise InputError(
-            f"{where}.ranges: value {ranges!r} is not allowed: must be a mapping of case "
-            "keys to {min, max} (with optional log: true), e.g. ranges: {n: {min: 0, max: 1}}"
-        )
-    return {
-        "method": method,
-        "n": n,
-        "seed": seed,
-        "scramble": scramble,
-        "ranges": {key: _sample_range(where, key, r) for key, r in ranges.items()},
-    }
-
-
-def _sample_range(where: str, key: str, spec: Any) -> dict[str, Any]:
-    """One ``{min, max[, log]}`` of a sample, validated: {"min", "max", "log"}."""
-    numeric = [k for k in Case.model_fields if k not in NOT_SWEEPABLE and key_kind(k) != "str"]
-    if key not in Case.model_fields:
-        raise InputError(
-            f"{where}.ranges: unknown case key '{key}'; allowed (numeric keys): "
-            + ", ".join(numeric)
-        )
-    if key not in numeric:
-        raise InputError(
-            f"{where}.ranges: key '{key}' cannot be sampled (not a number); allowed "
-            "(numeric keys): " + ", ".join(numeric) + f"; sweep {key} with a list instead"
-        )
-    return parse_range(f"{where}.ranges.{key}", spec, integer=key_kind(key) == "int", key=key)
-
-
-def parse_range(where: str, spec: Any, *, integer: bool = False, key: str = "") -> dict[str, Any]:
-    """A ``{min, max[, log]}`` mapping at ``where``, validated: {"min", "max", "log"}.
-
-    ``integer`` ranges (of the integer case key ``key``) need integer bounds.
-    Sampled designs (``sample: ranges``) and fit files (``fit:``) share it.
-    """
-    if not isinstance(spec, Mapping):
-        raise InputError(
-            f"{where}: value {spec!r} is not allowed: must be {{min, max}} with optional log: true"
-        )
-    extra = [k for k in spec if k not in SAMPLE_RANGE_KEYS]
-    if extra:
-        raise InputError(f"{where}: unknown range key '{extra[0]}'; allowed: min, max, log")
-    for k in ("min", "max"):
-        if k not in spec:
-            raise InputError(
-                f"{where}: range {dict(spec)!r} is missing '{k}': "
-                "a range is {min, max} with optional log: true"
-            )
-        v = spec[k]
-        if not is_number(v) or not math.isfinite(v):
-            raise InputError(f"{where}.{k}: value {v!r} is not allowed: must be a finite number")
-        if integer and not isinstance(v, int):
-            raise InputError(
-                f"{where}.{k}: value {v!r} is not allowed: {key} is an integer key, give an integer"
-            )
-    lo, hi, log = spec["min"], spec["max"], spec.get("log", False)
-    if not lo < hi:
-        raise InputError(f"{where}: range {dict(spec)!r} is not allowed: needs min < max")
-    if not isinstance(log, bool):
-        raise InputError(f"{where}.log: value {log!r} is not allowed: must be true or false")
-    if log and lo <= 0:
-        raise InputError(f"{where}: range {dict(spec)!r} is not allowed: log: true needs min > 0")
-    return {"min": lo, "max": hi, "log": log}
+    return StudyFile.read(path, output=output).expand()
 
 
 def unit_sample(method: str, n: int, d: int, seed: int, scramble: bool = True) -> np.ndarray:
@@ -669,28 +817,6 @@ def sample_values(sample: Mapping[str, Any]) -> dict[str, list[Any]]:
     return out
 
 
-def _metadata(src: str, spec: Any) -> dict[str, str]:
-    """The study's ``metadata:``: ACDD attribute names of :data:`METADATA_KEYS` to text."""
-    if spec is None:
-        return {}
-    if not isinstance(spec, Mapping):
-        raise InputError(
-            f"{src}: metadata: value {spec!r} is not allowed: must be a mapping of "
-            "ACDD attributes to text, e.g. metadata: {license: CC-BY-4.0}"
-        )
-    for key, value in spec.items():
-        if key not in METADATA_KEYS:
-            raise InputError(
-                f"{src}: metadata: unknown key '{key}' (value {value!r}); allowed: "
-                + ", ".join(METADATA_KEYS)
-            )
-        if not isinstance(value, str) or not value.strip():
-            raise InputError(
-                f"{src}: metadata.{key}: value {value!r} is not allowed: must be non-empty text"
-            )
-    return dict(spec)
-
-
 def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
     """Validate every case; resolve the sweep values (e.g. ``0`` -> ``0.0`` for a float key)."""
     keys = list(raw)
@@ -708,7 +834,7 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
     for flat, (idx, vals) in enumerate(combos):
         values = dict(zip(keys, vals, strict=True))
         label = ", ".join(f"{k}={v!r}" for k, v in values.items())
-        case = make_case({**study.base, **values}, source=f"{study.source}: {what} case {label}")
+        case = Case.parse({**study.base, **values}, source=f"{study.source}: {what} case {label}")
         res = case.resolved()
         coords = {k: res.get(k) for k in keys}  # atol_velocity: absent when null
         if study.combine == "product":
@@ -745,7 +871,28 @@ def _expand(study: Study, raw: dict[str, list[Any]]) -> None:
 def from_definition(
     defn: Mapping[str, Any], *, output: str | Path, text: str = "", source: str = "study"
 ) -> Study:
-    """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files)."""
+    """Rebuild a :class:`Study` from :meth:`Study.definition` (as stored in case files).
+
+    Parameters
+    ----------
+    defn
+        The definition (``study.json``, a case file's attribute); those of 0.1.0
+        have no metadata.
+    output
+        The study's folder.
+    text, source
+        The study file's text, and what error lines start with.
+
+    Returns
+    -------
+    Study
+        The study with the same cases (hashes, order) as the one that wrote it.
+
+    Raises
+    ------
+    InputError
+        A stored case that is no longer a valid case.
+    """
     sample = defn.get("sample")  # sampled studies only; the cases are the stored sweep
     if sample is not None:
         sample = {**sample, "ranges": dict(sample["ranges"])}
