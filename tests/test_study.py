@@ -170,6 +170,12 @@ BAD = {
     "sweep_petsc": ("sweep: {petsc: [{a: 1}]}\n", "cannot be swept"),
     "range_on_text_key": ("sweep: {axial_law: {start: 0, stop: 1, num: 2}}\n", "text key"),
     "yaml_syntax": ("sweep: {n: [1, 2}\n", "YAML syntax error"),
+    "sweep_scalar": (
+        "sweep: {n: 3}\n",
+        "key 'sweep.n': value 3 is not allowed: give a list of values or {start, stop, num}",
+    ),
+    "numeric_key": ("sweep: {1: [1]}\n", "key 'sweep.1': unknown key (value [1]); allowed keys: "),
+    "numeric_base_key": ("base: {1: 2}\nsweep: {n: [1]}\n", "key 'base.1': value 1 is not allowed"),
     "empty_file": ("# nothing\n", "empty study file: give sweep: (case keys to lists or ranges)"),
     "metadata_not_a_mapping": (
         "sweep: {n: [1]}\nmetadata: CC-BY-4.0\n",

@@ -178,7 +178,7 @@ def unknown(key: Any, value: Any, allowed: Any, why: str = "unknown key") -> Pyd
     PydanticCustomError
         To be raised; :func:`describe` makes the line, listing ``allowed``.
     """
-    ctx = {"key": (key,), "value": value, "why": why, "allowed": ", ".join(allowed)}
+    ctx = {"key": (str(key),), "value": value, "why": why, "allowed": ", ".join(allowed)}
     return PydanticCustomError("unknown_key", "{why}", ctx)
 
 
@@ -330,6 +330,7 @@ def _walk(model: Any, loc: tuple[Any, ...]) -> tuple[tuple[Any, ...], Any, Any]:
             holder = tp
             field = tp.model_fields.get(part) if isinstance(part, str) else None
             tp = None if field is None else field.annotation
+            part = str(part)  # a key (a YAML key may be a number), not a list's index
         elif get_origin(tp) in (Union, UnionType) and (member := _tagged(tp, part)) is not None:
             tp = member
             continue
