@@ -1,12 +1,18 @@
-"""The ``chaints`` command: argument parsing and exit codes only.
+"""The ``chaints`` command: argument parsing, what it prints, and exit codes.
 
 Exit status (:mod:`chaints.errors`): 0 success, 1 a simulation failed (reason
-printed), 2 bad input; stopped by SIGINT, SIGTERM or SIGUSR1
-(:mod:`chaints._util.interrupt`): 128 + the signal (130, 143, 138), one line on
-stderr saying what was kept. Single-dash options (``-ts_type arkimex``) go to
-PETSc's options database. Each command imports the layer it drives when it
-runs: the PETSc layer must be imported after :func:`chaints.solver.options.init`
-has put the options in place, and ``--help`` stays fast.
+printed) or an extra a command needs is not installed, 2 bad input; stopped by
+SIGINT, SIGTERM or SIGUSR1 (:mod:`chaints._util.interrupt`): 128 + the signal
+(130, 143, 138), one line on stderr saying what was kept. Single-dash options
+(``-ts_type arkimex``) go to PETSc's options database. Each command imports the
+layer it drives when it runs: the PETSc layer must be imported after
+:func:`chaints.solver.options.init` has put the options in place, ``--help``
+stays fast, and without the ``petsc`` extra ``sweep`` and ``fit`` still check
+their input file first.
+
+The library prints nothing: while a command runs, the ``chaints`` loggers' records
+of INFO and above go to stderr, INFO as they are (a sweep's first line, progress
+lines), warnings as ``chaints: warning: ...``.
 """
 
 from __future__ import annotations
@@ -14,10 +20,13 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import json
+import logging
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import NoReturn
 
 from ._util import interrupt
 from ._util.atomicfile import WriteError
@@ -33,9 +42,12 @@ from .errors import (
 )
 from .solver.options import init, split_petsc_args
 
+#: the optional modules a command may miss, and the extra that installs each
+EXTRAS = {"petsc4py": "petsc", "mpi4py": "petsc", "matplotlib": "plot", "PIL": "plot"}
+
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse's own exit status is 2 as well
+    def error(self, message: str) -> NoReturn:  # argparse's own exit status is 2 as well
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
@@ -60,7 +72,7 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     out = check_output_path(args.output or args.case.with_suffix(".h5"))
     for line in outside_box(case):  # still run: the schema's hard limits are what refuses
         print(f"chaints: warning: {args.case}: {line}", file=sys.stderr)
-    init(petsc_args)
+    _start_petsc(petsc_args, lambda: None)  # the case is checked
     from .solver.check import check_solver_options
     from .solver.run import run_case
 
@@ -287,18 +299,36 @@ def _add_sweep(sub) -> None:
     )
 
 
+def _check_study(args: argparse.Namespace) -> None:
+    """The study file and ``--slice``, as rank 0 checks them (for a machine without PETSc)."""
+    from .schema.study import load_study, parse_slice
+
+    study = load_study(args.study, output=args.output)
+    if args.slice_spec is not None:
+        study.slice(*parse_slice(args.slice_spec))
+
+
 def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    init(petsc_args)
+    _start_petsc(petsc_args, lambda: _check_study(args))
+    from mpi4py import MPI
+
     from .parallel.sweep import run_study
 
-    res = run_study(
-        args.study,
-        petsc_args=petsc_args,
-        output=args.output,
-        restart=args.restart,
-        slice_spec=args.slice_spec,
-        progress=args.progress,
-    )
+    try:
+        res = run_study(
+            args.study,
+            petsc_args=petsc_args,
+            output=args.output,
+            restart=args.restart,
+            slice_spec=args.slice_spec,
+            progress=args.progress,
+        )
+    except OutputError as err:  # only the dataset refused: the table of the cases all the same
+        if err.echo and err.result is not None:
+            print(err.result.report())
+        raise
+    if MPI.COMM_WORLD.Get_rank() == 0:
+        print(res.report())
     return EXIT_FAILED if res.failed else EXIT_INCOMPLETE if res.deferred else EXIT_OK
 
 
@@ -365,8 +395,15 @@ def _add_fit(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
+def _check_fit(args: argparse.Namespace) -> None:
+    """The fit file, as rank 0 checks it (for a machine without PETSc)."""
+    from .calibration.spec import load_fit
+
+    load_fit(args.fit, output=args.output)
+
+
 def _cmd_fit(args: argparse.Namespace, petsc_args: list[str]) -> int:
-    init(petsc_args)
+    _start_petsc(petsc_args, lambda: _check_fit(args))
     from mpi4py import MPI
 
     from .calibration.fit import run_fit
@@ -396,6 +433,78 @@ def _fit_summary(res) -> str:
     return "\n".join(lines)
 
 
+def _start_petsc(petsc_args: list[str], check_input: Callable[[], None]) -> None:
+    """Start MPI and PETSc (:func:`init`). Without petsc4py or mpi4py, ``check_input()``
+    first: a bad input file is still its one line and exit status 2, a good one gets the
+    line saying what to install (:func:`_not_installed`)."""
+    try:
+        init(petsc_args)
+    except ModuleNotFoundError as err:
+        if _missing_extra(err) is None:
+            raise
+        check_input()
+        raise
+
+
+def _missing_extra(err: ModuleNotFoundError) -> str | None:
+    """The extra (:data:`EXTRAS`) that installs the module ``err`` misses, None if none does."""
+    return EXTRAS.get((err.name or "").split(".")[0])
+
+
+def _not_installed(command: str, err: ModuleNotFoundError, extra: str) -> str:
+    """The one line of a command whose extra is not installed."""
+    module = (err.name or "").split(".")[0]
+    return (
+        f"chaints {command} needs {module} (the {extra} extra), which is not installed: "
+        f"pip install 'chaints[{extra}]' (README, \"Set-up\")"
+    )
+
+
+class _Lines(logging.Formatter):
+    """The library's log records as the command's lines: INFO as it is, a warning (or worse)
+    as ``chaints: warning: ...`` (``chaints: error: ...``)."""
+
+    def __init__(self) -> None:
+        super().__init__("%(message)s")
+        self.warning = logging.Formatter("chaints: warning: %(message)s")
+        self.error = logging.Formatter("chaints: error: %(message)s")
+
+    def format(self, record: logging.LogRecord) -> str:
+        if record.levelno >= logging.ERROR:
+            return self.error.format(record)
+        if record.levelno >= logging.WARNING:
+            return self.warning.format(record)
+        return super().format(record)
+
+
+class _Stderr(logging.StreamHandler):
+    """A handler writing to whatever ``sys.stderr`` is when a record comes (as logging's
+    last resort does): a test may swap it between commands."""
+
+    def __init__(self) -> None:
+        logging.Handler.__init__(self)
+
+    @property  # type: ignore[override]
+    def stream(self):
+        return sys.stderr
+
+
+@contextmanager
+def _logging_to_stderr() -> Iterator[None]:
+    """The ``chaints`` loggers' records of INFO and above on stderr, for one command."""
+    logger = logging.getLogger("chaints")
+    handler = _Stderr()
+    handler.setFormatter(_Lines())
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
 COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "run": (_add_run, _cmd_run),
     "plot": (_add_plot, _cmd_plot),
@@ -420,7 +529,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         add(sub)
     args = parser.parse_args(ours)
     try:
-        return COMMANDS[args.command][1](args, petsc_args)
+        with _logging_to_stderr():
+            return COMMANDS[args.command][1](args, petsc_args)
+    except ModuleNotFoundError as err:  # an extra not installed: say which
+        extra = _missing_extra(err)
+        if extra is None:
+            raise
+        print(f"chaints: error: {_not_installed(args.command, err, extra)}", file=sys.stderr)
+        return EXIT_FAILED
     except Interrupted as err:  # run, sweep, fit: they install the handlers
         if err.message:
             print(f"chaints: {err.message}", file=sys.stderr, flush=True)

@@ -8,6 +8,8 @@ stopped by a signal raises :class:`Interrupted`: exit status 128 + the signal
 
 from __future__ import annotations
 
+from typing import Any
+
 #: exit status of every ``chaints`` command: done, a simulation failed, bad input, and
 #: (a sweep) stopped with cases left for a rerun
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INCOMPLETE = 0, 1, 2, 3
@@ -29,11 +31,14 @@ class OutputError(OSError):
     """Results the disk refused (full, read-only): one line naming the file and what was kept.
 
     The command exits with :data:`EXIT_FAILED`; ``echo=False`` as for :class:`InputError`.
+    ``result``: what was done all the same, when there is something to show (a sweep
+    whose dataset alone was refused: its :class:`~chaints.parallel.sweep.SweepResult`).
     """
 
-    def __init__(self, message: str, *, echo: bool = True) -> None:
+    def __init__(self, message: str, *, echo: bool = True, result: Any = None) -> None:
         super().__init__(message)
         self.echo = echo
+        self.result = result
 
     def __str__(self) -> str:
         return str(self.args[0])

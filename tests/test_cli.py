@@ -1,10 +1,15 @@
-"""`chaints run`: bad input is one line and exit 2; PETSc options pass through; --json."""
+"""`chaints run`: bad input is one line and exit 2; PETSc options pass through; --json.
+Without the petsc and plot extras, `run`, `sweep`, `fit` and `plot` still check their input
+(exit 2) and otherwise say in one line what to install (exit 1)."""
 
 import json
 import subprocess
+from pathlib import Path
 
 import pytest
+import yaml
 
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
 SMALL = "n_elements: 20\nt_end: 0.6\nstop_after_fall: 0.005\nfps: 500\n"
 
 BAD = [
@@ -93,3 +98,102 @@ def test_summary_output(tmp_path, chaints_exe):
     assert r.returncode == 0, r.stderr
     assert "t_fall" in r.stdout and "solver: bdf" in r.stdout
     assert (tmp_path / "small.h5").exists()
+
+
+# ------------------------------------------------ without the petsc and plot extras
+
+#: runs ``chaints ARGS...`` as on a machine without petsc4py, mpi4py and matplotlib
+NO_EXTRAS = """
+import importlib.abc, sys
+
+class Missing(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("petsc4py", "mpi4py", "matplotlib"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+sys.meta_path.insert(0, Missing())
+from chaints.cli import main
+code = main(sys.argv[1:])
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("petsc4py", "mpi4py", "matplotlib"))
+assert not loaded, loaded
+sys.exit(code)
+"""
+
+
+def without_extras(*args, cwd):
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-c", NO_EXTRAS, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
+
+
+def install_line(command, module, extra):
+    return (
+        f"chaints: error: chaints {command} needs {module} (the {extra} extra), which is not "
+        f"installed: pip install 'chaints[{extra}]' (README, \"Set-up\")\n"
+    )
+
+
+def test_sweep_without_petsc_checks_the_study_first(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: {n_elements: 20}\nsweep: {opening: [0.045]}\nbogus: 1\n")
+    r = without_extras("sweep", bad, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr == (
+        f"chaints: error: {bad}: unknown key 'bogus'; allowed keys: title, base, sweep, sample, "
+        "combine, output, metadata, max_cases\n"
+    )
+    good = tmp_path / "good.yaml"
+    good.write_text("base: {n_elements: 20}\nsweep: {opening: [0.045, 0.087]}\n")
+    r = without_extras("sweep", good, "--slice", "3/2", cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stderr == (
+        "chaints: error: --slice: value '3/2' is not allowed: must be K/M with 1 <= K <= M\n"
+    )
+    r = without_extras("sweep", good, "--slice", "1/2", "-ts_type", "arkimex", cwd=tmp_path)
+    assert r.returncode == 1 and r.stdout == ""
+    assert r.stderr == install_line("sweep", "petsc4py", "petsc")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml", "good.yaml"]  # no output
+
+
+def test_fit_and_run_without_petsc_check_their_input_first(tmp_path):
+    fit = yaml.safe_load((STUDIES / "fit_synthetic.yaml").read_text())
+    fit["track"] = str(STUDIES / fit["track"])
+    fit["fit"]["c_c"] = {"min": 3e-3, "max": 1e-4}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(fit, sort_keys=False))
+    r = without_extras("fit", bad, cwd=tmp_path)
+    assert r.returncode == 2
+    assert r.stderr == (
+        f"chaints: error: {bad}: fit.c_c: range {{'min': 0.003, 'max': 0.0001}} is not allowed: "
+        "needs min < max\n"
+    )
+    r = without_extras(
+        "fit", STUDIES / "fit_synthetic.yaml", "-o", tmp_path / "out", "--json", cwd=tmp_path
+    )
+    assert r.returncode == 1 and r.stdout == ""
+    assert r.stderr == install_line("fit", "petsc4py", "petsc")
+    case = tmp_path / "c.yaml"
+    case.write_text("lenght: 1.5\n")
+    r = without_extras("run", case, cwd=tmp_path)
+    assert r.returncode == 2 and "key 'lenght': unknown key" in r.stderr
+    case.write_text(SMALL)
+    r = without_extras("run", case, cwd=tmp_path)
+    assert r.returncode == 1 and r.stderr == install_line("run", "petsc4py", "petsc")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "c.h5").exists()
+
+
+def test_plot_without_matplotlib_names_the_plot_extra(tmp_path):
+    from synthetic import case_file
+
+    case_file(tmp_path / "case.h5")
+    r = without_extras("plot", "energy", tmp_path / "case.h5", cwd=tmp_path)
+    assert r.returncode == 1 and r.stdout == ""
+    assert r.stderr == install_line("plot", "matplotlib", "plot")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["case.h5"]

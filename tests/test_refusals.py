@@ -5,6 +5,8 @@ solver.check, _util.paths and store.folder wired into run, sweep and fit, on 1 a
 from __future__ import annotations
 
 import json
+import logging
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -196,3 +198,56 @@ def test_a_sweep_output_folder_the_file_system_cannot_name_is_refused(tiny, tmp_
     assert one_line(r).endswith(
         f"{tmp_path / 'afile'} exists and is not a folder: cannot create out inside it"
     )
+
+
+def test_a_dataset_the_disk_refuses_still_shows_the_table(tmp_path, monkeypatch, capsys):
+    """Every case ran, the dataset alone was refused: the command prints the table and the
+    summary as after any sweep, then the one line, and exits 1."""
+    from chaints.cli import main
+
+    study = write_study(tmp_path, "s", {"base": TINY_BASE, "sweep": {"opening": [0.045]}})
+
+    def refused(study, **kw):
+        raise WriteError(study.output / "s.nc", "No space left on device")
+
+    monkeypatch.setattr(sweep, "build", refused)
+    assert main(["sweep", str(study), "--no-progress"]) == 1
+    out, err = capsys.readouterr()
+    header, row, summary = out.splitlines()
+    assert header.split() == ["case", "status", "fall_ratio", "wall", "s", "run", "reason"]
+    assert row.startswith("opening=0.045  ok ") and row.rstrip().endswith("rank 0")
+    assert re.fullmatch(r"1 cases: 1 run, 0 skipped, 0 failed; wall \d+\.\d s on 1 rank", summary)
+    out_dir = tmp_path / "s"
+    assert err.splitlines() == [
+        f"chaints sweep s: 1 cases, 0 already done, 1 to run on 1 rank; output {out_dir}",
+        f"chaints: error: cannot write {out_dir / 's.nc'}: No space left on device; every case "
+        "file is kept: free space and run chaints merge",
+    ]
+
+
+def test_run_study_prints_nothing_and_logs_what_the_command_shows(tmp_path, capsys, caplog):
+    """From Python the sweep's first line, its box warning and its progress lines are log
+    records (chaints.parallel.sweep, .progress); the table is the result's report()."""
+    study = load_study(
+        write_study(
+            tmp_path, "s", {"base": {**TINY_BASE, "eps": 1e-5}, "sweep": {"opening": [0.045]}}
+        )
+    )
+    with caplog.at_level(logging.INFO, logger="chaints"):
+        res = sweep.run_study(study, progress="log")
+    assert capsys.readouterr().out == ""
+    got = [(r.name, r.levelname, r.getMessage()) for r in caplog.records]
+    assert got[0] == (
+        "chaints.parallel.sweep",
+        "INFO",
+        f"chaints sweep s: 1 cases, 0 already done, 1 to run on 1 rank; output {study.output}",
+    )
+    assert got[1][:2] == ("chaints.parallel.sweep", "WARNING")
+    assert got[1][2].startswith("s: 1 of 1 cases have key 'eps' outside the documented box")
+    (name, level, line), *_ = got[2:]
+    assert (name, level) == ("chaints.parallel.progress", "INFO")
+    assert re.fullmatch(r"\[1/1\] failed 0, .* \| opening=0\.045: ok in \S+ s on rank 0", line)
+    report = res.report().splitlines()
+    assert len(report) == 4 and report[2].startswith("1 cases: 1 run, 0 skipped, 0 failed")
+    assert re.fullmatch(rf"dataset: {re.escape(str(res.dataset))} \(1 cases in \S+ s\)", report[3])
+    assert res.dataset == study.output / "s.nc" and res.dataset.is_file()

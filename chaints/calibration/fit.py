@@ -26,13 +26,17 @@ the fit goes on.
 
 A signal (SIGINT, SIGTERM, SIGUSR1: :mod:`chaints._util.interrupt`) ends the fit
 once the model runs in flight have stopped (within a step): no report is
-written, and every rank raises :class:`~chaints.errors.Interrupted`.
+written, and every rank raises :class:`~chaints.errors.Interrupted`
+(:class:`chaints.parallel.collective.Collective` ends the run on every rank).
+
+Nothing here prints: rank 0's progress lines (the design's best, each TAO
+iteration) go to this module's logger (INFO), which ``chaints fit`` shows on stderr.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import sys
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -44,8 +48,8 @@ from petsc4py import PETSc
 from .._util import interrupt
 from .._util.atomicfile import WriteError
 from ..errors import InputError, Interrupted, OutputError
-from ..parallel.queue import abort, agreed_stop, decided_on_root, run_queue
-from ..parallel.sweep import warm_up_ranks
+from ..parallel.collective import Collective
+from ..parallel.queue import run_queue
 from ..schema.study import unit_sample
 from ..solver import options
 from ..solver.check import check_solver_options
@@ -55,6 +59,8 @@ from . import report, uncertainty
 from .report import BEST_FILE, REPORT_FILE
 from .spec import FitSpec, load_fit
 from .track import Track, residuals, tip_at
+
+log = logging.getLogger(__name__)
 
 #: metres: a failed run's residual at every frame (the chain is 1.5 m long)
 FAILED_MISS = 10.0
@@ -94,9 +100,40 @@ class Evaluation:
 class FitResult:
     """Outcome of :func:`run_fit`, the same on every rank.
 
-    ``parameters`` and ``sigma`` map each fitted name to its value and 1-sigma
-    uncertainty; ``correlation`` maps name -> name -> coefficient. ``status``
-    is TAO's converged reason (``CONVERGED_*`` or ``DIVERGED_*``).
+    Attributes
+    ----------
+    status
+        TAO's converged reason by name (``CONVERGED_*`` or ``DIVERGED_*``).
+    converged
+        TAO converged and the run at the solution is ok.
+    parameters
+        Each fitted name -> its value at the solution.
+    sigma
+        Each fitted name -> its 1-sigma uncertainty (:mod:`chaints.calibration.uncertainty`).
+    correlation
+        Name -> name -> correlation coefficient.
+    cost
+        1/2 |r|^2 at the solution.
+    chi2_reduced
+        The reduced chi-square of the residuals at the solution.
+    evaluations
+        Model runs in all (design, TAO, derivatives, Jacobian).
+    failed
+        Model runs that failed (their reasons are in the report).
+    iterations
+        TAO's iterations.
+    tao_type
+        The TAO type that ran (``pounders``, ``brgn``...).
+    wall
+        Seconds the fit took on rank 0.
+    output
+        The output folder.
+    report
+        The report (:data:`REPORT_FILE`).
+    case_file
+        The best-fit case file (:data:`BEST_FILE`), None if it could not be written.
+    notes
+        What to know before trusting the numbers (a bound reached, a poor fit...).
     """
 
     status: str
@@ -117,7 +154,7 @@ class FitResult:
     notes: list[str] = dataclasses.field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
-        """The ``--json`` object."""
+        """The ``--json`` object of ``chaints fit``: the fields, paths as strings."""
         return {
             "status": self.status,
             "converged": self.converged,
@@ -159,7 +196,7 @@ def evaluate(
             status, reason = res.status, res.reason
         except WriteError as err:  # the best-fit case file: the report says why it is missing
             res, status, reason = None, "failed", str(err)
-        if status == "ok":
+        if status == "ok" and res is not None:
             tip = res.tip
             got = residuals(
                 spec.track,
@@ -188,7 +225,7 @@ def evaluate(
 
 
 class Evaluator:
-    """Model runs for rank 0's TAO, in batches through the queue over every rank of ``comm``.
+    """Model runs for rank 0's TAO, in batches through the queue over every rank of ``group``.
 
     Rank 0 calls :meth:`map`; the other ranks :meth:`serve` until rank 0
     calls :meth:`close`. Every run is kept (:attr:`history`, by index), and
@@ -196,25 +233,56 @@ class Evaluator:
     request on any rank (:mod:`chaints._util.interrupt`) :attr:`stopped` holds its
     signal on every rank, and :meth:`map` raises
     :class:`~chaints.errors.Interrupted` on rank 0 (inside TAO, petsc4py
-    turns that into a ``PETSc.Error``: :func:`run_fit` looks at
-    :attr:`stopped`).
+    turns that into a ``PETSc.Error``: the :class:`~chaints.parallel.collective.Collective`
+    of :func:`run_fit` ends it as an Interrupted all the same).
+
+    Parameters
+    ----------
+    spec
+        The fit.
+    group
+        The fit's ranks (:class:`~chaints.parallel.collective.Collective`).
     """
 
-    def __init__(self, spec: FitSpec, comm: MPI.Comm) -> None:
+    def __init__(self, spec: FitSpec, group: Collective) -> None:
         self.spec = spec
-        self.comm = comm
-        self.stopped = 0
+        self.group = group
         self.runs = 0  # model runs completed (rank 0), an interrupted batch's included
         self.history: list[Evaluation] = []
         self._seen: dict[bytes, Evaluation] = {}
 
+    @property
+    def stopped(self) -> int:
+        """The signal the ranks agreed to stop on, 0 while none."""
+        return self.group.stopped
+
     def map(
         self, points: list[np.ndarray], stage: str, outputs: dict[int, Path] | None = None
     ) -> list[Evaluation]:
-        """Evaluate ``points`` (``outputs``: point index -> case file to write); rank 0 only."""
+        """Evaluate ``points`` (``outputs``: point index -> case file to write); rank 0 only.
+
+        Parameters
+        ----------
+        points
+            Unit coordinates, each clipped to [0, 1].
+        stage
+            What the runs are for (``design``, ``tao``, ``derivative``, ``jacobian``).
+        outputs
+            Point index -> the case file its run writes (such a point is always run).
+
+        Returns
+        -------
+        list of Evaluation
+            One per point, in order.
+
+        Raises
+        ------
+        Interrupted
+            After a stop request on any rank.
+        """
         outputs = outputs or {}
         out: list[Evaluation | None] = [None] * len(points)
-        tasks = []
+        tasks: list[tuple] = []
         for j, u in enumerate(points):
             u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
             known = self._seen.get(u.tobytes())
@@ -225,8 +293,8 @@ class Evaluator:
         if tasks:
             if self.stopped:
                 raise Interrupted(self.stopped)
-            if self.comm.Get_size() > 1:
-                self.comm.bcast(tasks, root=0)
+            if self.group.size > 1:
+                self.group.share(tasks)
             ran = self._run(tasks)
             if self.stopped:
                 raise Interrupted(self.stopped)
@@ -248,18 +316,19 @@ class Evaluator:
             done[result[0].index] = result
             self.runs += result[0].status != "interrupted"
 
-        run_queue(tasks, work, self.comm, on_result)
-        self.stopped = self.stopped or agreed_stop(self.comm)
+        run_queue(tasks, work, self.group.comm, on_result)
+        self.group.agreed_stop()
         return [done[i] for i in sorted(done)]
 
     def serve(self) -> None:
         """On ranks other than 0: compute the batches rank 0 sends, until it closes."""
-        while (tasks := self.comm.bcast(None, root=0)) is not None:
+        while (tasks := self.group.share(None)) is not None:
             self._run(tasks)
 
     def close(self) -> None:
-        if self.comm.Get_size() > 1:
-            self.comm.bcast(None, root=0)
+        """Rank 0: the other ranks leave :meth:`serve`."""
+        if self.group.size > 1:
+            self.group.share(None)
 
 
 def run_fit(
@@ -270,88 +339,94 @@ def run_fit(
     output: str | Path | None = None,
     progress: bool = True,
 ) -> FitResult:
-    """Fit ``spec`` (a :class:`~chaints.calibration.spec.FitSpec` or a fit file), collectively.
+    """Fit ``spec``: the design, TAO, the uncertainties; collective over ``comm``.
 
     Writes the report (:data:`REPORT_FILE`, :mod:`chaints.calibration.report`) and the
-    best-fit case file (:data:`BEST_FILE`) into the output folder. A bad fit
-    file raises :class:`~chaints.errors.InputError` on every rank first.
-    SIGINT, SIGTERM and SIGUSR1 stop it (the handlers of
-    :func:`chaints._util.interrupt.handling`, from the main thread):
-    :class:`~chaints.errors.Interrupted` on every rank, nothing written.
+    best-fit case file (:data:`BEST_FILE`) into the output folder. Prints
+    nothing: the progress lines go to this module's logger (INFO). SIGINT,
+    SIGTERM and SIGUSR1 stop it (the handlers of
+    :func:`chaints._util.interrupt.handling`, from the main thread).
+
+    Parameters
+    ----------
+    spec
+        A :class:`~chaints.calibration.spec.FitSpec`, or a fit file.
+    comm
+        The ranks that share the model runs (default ``MPI.COMM_WORLD``); every one calls.
+    petsc_args
+        PETSc options: TAO's (``-tao_type brgn``, ``-tao_max_funcs``) and the runs' TS options.
+    output
+        The output folder, instead of the fit file's.
+    progress
+        Log rank 0's progress lines (the design's best, each TAO iteration).
+
+    Returns
+    -------
+    FitResult
+        The fitted values, their uncertainties, TAO's reason; the same on every rank.
+
+    Raises
+    ------
+    InputError
+        On every rank, before any run: a bad fit file, an output folder that cannot
+        be written, a solver option PETSc does not know.
+    OutputError
+        On every rank: the disk refused the report or the best-fit case file.
+    Interrupted
+        On every rank, after a signal: nothing written; its ``message`` (rank 0) says
+        how many runs were done.
     """
-    with interrupt.handling():
-        return _run_fit(spec, comm, petsc_args, output, progress)
-
-
-def _run_fit(
-    spec: FitSpec | str | Path,
-    comm: MPI.Comm | None,
-    petsc_args: list[str] | tuple[str, ...],
-    output: str | Path | None,
-    progress: bool,
-) -> FitResult:
-    comm = (comm or MPI.COMM_WORLD).Dup()
-    try:
+    with Collective(comm, where="fit") as group:
         options.init(list(petsc_args))
+        spec = group.decide(lambda: _checked(spec, output, list(petsc_args)))
+        evaluator = Evaluator(spec, group)
+        group.stopped_line = lambda signum: (
+            f"interrupted ({interrupt.name(signum)}): fit stopped after {evaluator.runs} model "
+            "runs; no report written; rerun the same command to fit again"
+        )
+        group.warm_up()
+        result: FitResult | None = None
+        refused: str | None = None
+        if group.rank == 0:
+            try:
+                result = _fit(spec, evaluator, list(petsc_args), progress)
+            except WriteError as err:
+                refused = f"{err}: the fit's results were not written"
+            finally:
+                evaluator.close()
+        else:
+            evaluator.serve()
+        if group.stopped:
+            raise Interrupted(group.stopped)
+        result, refused = group.share((result, refused))
+        if result is None:  # the disk refused the report or the case file
+            raise OutputError(str(refused), echo=group.rank == 0)
+        return result
 
-        def decide() -> FitSpec:
-            loaded = spec if isinstance(spec, FitSpec) else load_fit(spec, output=output)
-            if isinstance(spec, FitSpec) and output is not None:
-                loaded = dataclasses.replace(spec, output=Path(output))
-            check_output(loaded.output)
-            check_solver_options(loaded.base, petsc_args)
-            return loaded
 
-        spec = decided_on_root(comm, decide)
-        evaluator = Evaluator(spec, comm)
-        try:
-            warm_up_ranks(comm)
-            result = None
-            if comm.Get_rank() == 0:
-                try:
-                    result = _fit(spec, evaluator, list(petsc_args), progress)
-                except WriteError as err:
-                    result = f"{err}: the fit's results were not written"
-                finally:
-                    evaluator.close()
-            else:
-                evaluator.serve()
-            if evaluator.stopped:
-                raise Interrupted(evaluator.stopped)
-            result = comm.bcast(result, root=0)
-            if isinstance(result, str):  # the disk refused the report or the case file
-                raise OutputError(result, echo=comm.Get_rank() == 0)
-            return result
-        except OutputError:
-            raise
-        except BaseException:
-            if evaluator.stopped:  # every rank knows: end without an abort
-                line = ""
-                if comm.Get_rank() == 0:
-                    line = (
-                        f"interrupted ({interrupt.name(evaluator.stopped)}): fit stopped after "
-                        f"{evaluator.runs} model runs; no report written; rerun the same "
-                        "command to fit again"
-                    )
-                raise Interrupted(evaluator.stopped, line) from None
-            if comm.Get_size() == 1:
-                raise
-            abort(comm, "fit")
-            raise  # not reached
-    finally:
-        comm.Free()
+def _checked(
+    spec: FitSpec | str | Path, output: str | Path | None, petsc_args: list[str]
+) -> FitSpec:
+    """Rank 0: the fit (``output`` instead of its own folder), its output folder and solver
+    options checked."""
+    loaded = spec if isinstance(spec, FitSpec) else load_fit(spec, output=output)
+    if isinstance(spec, FitSpec) and output is not None:
+        loaded = dataclasses.replace(spec, output=Path(output))
+    check_output(loaded.output)
+    check_solver_options(loaded.base, petsc_args)
+    return loaded
 
 
 def _say(progress: bool, text: str) -> None:
     if progress:
-        print(text, file=sys.stderr, flush=True)
+        log.info("%s", text)
 
 
 def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) -> FitResult:
     """Rank 0's part: design, TAO, Jacobian, files."""
     t0 = time.perf_counter()
     k = len(spec.parameters)
-    ranks = ev.comm.Get_size()
+    ranks = ev.group.size
     _say(
         progress,
         f"chaints fit {spec.name}: {', '.join(spec.names)} against {len(spec.track)} frames "
@@ -365,11 +440,79 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
         f"design: {len(design)} runs ({failed} failed), best cost {start.cost:.6g} at "
         + _fmt_values(start.values),
     )
+    solved = _solve(ev, start, progress)
+    best, jac = _at_solution(spec, ev, solved.u)
+    cov = uncertainty.covariance(jac, best.residual, absolute=spec.sigma is not None)
+    corr = uncertainty.correlation(cov)
+    sigma = np.sqrt(np.diag(cov))
+    chi2 = uncertainty.reduced_chi2(best.residual, k)
+    notes = _notes(spec, best, sigma, chi2)
+    if solved.stalled is not None:
+        notes.insert(
+            0,
+            f"stopped at TAO iteration {solved.stalled}: the best cost improved by less than "
+            f"{STALL_RTOL:g} of itself over {STALL_ITERATIONS} iterations (CONVERGED_USER)",
+        )
+    wall = time.perf_counter() - t0
+    status = _reason_name(solved.reason)
+    case_file = spec.output / BEST_FILE if (spec.output / BEST_FILE).exists() else None
+    report_file = report.write(
+        spec.output / REPORT_FILE,
+        spec,
+        history=ev.history,
+        best=best,
+        jacobian=jac,
+        covariance=cov,
+        correlation=corr,
+        status=status,
+        tao_type=solved.tao_type,
+        iterations=solved.iterations,
+        wall=wall,
+        petsc_args=petsc_args,
+        notes=notes,
+        versions=versions(),
+        ranks=ranks,
+    )
+    names = spec.names
+    return FitResult(
+        status=status,
+        converged=solved.reason > 0 and best.status == "ok",
+        parameters=dict(best.values),
+        sigma={n: float(s) for n, s in zip(names, sigma, strict=True)},
+        correlation={
+            a: {b: float(corr[i, j]) for j, b in enumerate(names)} for i, a in enumerate(names)
+        },
+        cost=best.cost,
+        chi2_reduced=chi2,
+        evaluations=len(ev.history),
+        failed=sum(e.status != "ok" for e in ev.history),
+        iterations=solved.iterations,
+        tao_type=solved.tao_type,
+        wall=wall,
+        output=spec.output,
+        report=report_file,
+        case_file=case_file,
+        notes=notes,
+    )
 
+
+@dataclasses.dataclass
+class _Solved:
+    """Where TAO ended, and why."""
+
+    u: np.ndarray  # the solution, unit coordinates
+    reason: int  # TAO's converged reason (> 0: converged)
+    tao_type: str
+    iterations: int
+    stalled: int | None  # the iteration at which the best cost stalled (CONVERGED_USER)
+
+
+def _solve(ev: Evaluator, start: Evaluation, progress: bool) -> _Solved:
+    """TAO from the design's best point, every evaluation a model run of ``ev``."""
+    k, m = len(start.u), len(start.residual)
     tao = PETSc.TAO().create(PETSc.COMM_SELF)
     tao.setType(DEFAULT_TYPE)
     tao.setMaximumFunctionEvaluations(MAX_FUNCS)
-    m = len(start.residual)
     x = PETSc.Vec().createSeq(k, comm=PETSc.COMM_SELF)
     x.setArray(start.u)
     lower, upper = x.duplicate(), x.duplicate()
@@ -409,6 +552,7 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
         G.setArray(jac.T @ centre.residual)
 
     best_costs: list[float] = []
+    stalled: list[int] = []
 
     def monitor(tao) -> None:
         it = tao.getIterationNumber()
@@ -421,8 +565,6 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
             stalled.append(it)
             tao.setConvergedReason(PETSc.TAO.ConvergedReason.CONVERGED_USER)
 
-    stalled: list[int] = []
-
     tao.setResidual(residual_cb, R)
     tao.setJacobianResidual(jacobian_cb, J, J)
     tao.setObjective(objective_cb)
@@ -431,15 +573,21 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
     # BRGN iterates in its subsolver, which alone calls monitors
     (tao.getBRGNSubsolver() if tao.getType() == "brgn" else tao).setMonitor(monitor)
     tao.solve(x)
-    reason_code = int(tao.getConvergedReason())
-    status = _reason_name(reason_code)
-    tao_type = tao.getType()
-    iterations = tao.getIterationNumber()
-    u_best = x.getArray(readonly=True).copy()
+    solved = _Solved(
+        u=x.getArray(readonly=True).copy(),
+        reason=int(tao.getConvergedReason()),
+        tao_type=tao.getType(),
+        iterations=tao.getIterationNumber(),
+        stalled=stalled[0] if stalled else None,
+    )
     tao.destroy()
+    return solved
 
-    # the Jacobian at the solution, for the uncertainties; the run at the solution itself
-    # writes the best-fit case file meanwhile
+
+def _at_solution(spec: FitSpec, ev: Evaluator, u_best: np.ndarray) -> tuple[Evaluation, np.ndarray]:
+    """The run at the solution (it writes the best-fit case file) and, from central
+    differences around it, the Jacobian d residual / d parameter, for the uncertainties."""
+    k = len(u_best)
     spec.output.mkdir(parents=True, exist_ok=True)
     points, h = [u_best], np.zeros((k, 2))
     for j in range(k):
@@ -458,58 +606,7 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
         ]
     )
     dvalue = np.array([p.derivative(best.values[p.name]) for p in spec.parameters])
-    jac = jac_u / dvalue  # d r / d parameter
-    cov = uncertainty.covariance(jac, best.residual, absolute=spec.sigma is not None)
-    corr = uncertainty.correlation(cov)
-    sigma = np.sqrt(np.diag(cov))
-    chi2 = uncertainty.reduced_chi2(best.residual, k)
-    notes = _notes(spec, best, sigma, chi2)
-    if stalled:
-        notes.insert(
-            0,
-            f"stopped at TAO iteration {stalled[0]}: the best cost improved by less than "
-            f"{STALL_RTOL:g} of itself over {STALL_ITERATIONS} iterations (CONVERGED_USER)",
-        )
-    wall = time.perf_counter() - t0
-    case_file = spec.output / BEST_FILE if (spec.output / BEST_FILE).exists() else None
-    report_file = report.write(
-        spec.output / REPORT_FILE,
-        spec,
-        history=ev.history,
-        best=best,
-        jacobian=jac,
-        covariance=cov,
-        correlation=corr,
-        status=status,
-        tao_type=tao_type,
-        iterations=iterations,
-        wall=wall,
-        petsc_args=petsc_args,
-        notes=notes,
-        versions=versions(),
-        ranks=ranks,
-    )
-    names = spec.names
-    return FitResult(
-        status=status,
-        converged=reason_code > 0 and best.status == "ok",
-        parameters=dict(best.values),
-        sigma={n: float(s) for n, s in zip(names, sigma, strict=True)},
-        correlation={
-            a: {b: float(corr[i, j]) for j, b in enumerate(names)} for i, a in enumerate(names)
-        },
-        cost=best.cost,
-        chi2_reduced=chi2,
-        evaluations=len(ev.history),
-        failed=sum(e.status != "ok" for e in ev.history),
-        iterations=iterations,
-        tao_type=tao_type,
-        wall=wall,
-        output=spec.output,
-        report=report_file,
-        case_file=case_file,
-        notes=notes,
-    )
+    return best, jac_u / dvalue
 
 
 #: reduced chi2 above which a fit with a given sigma is reported as poor

@@ -16,8 +16,16 @@ DEFAULT_MARGIN = 60.0
 
 
 def end_time() -> float | None:
-    """Seconds since the epoch at which this job must have stopped computing, or None."""
+    """Seconds since the epoch at which this job must have stopped computing, or None.
+
+    Returns
+    -------
+    float or None
+        ``CHAINTS_END_TIME``, else the Slurm job's end from ``squeue``, minus
+        ``CHAINTS_END_MARGIN`` seconds; None outside a batch job with a limit.
+    """
     given = os.environ.get("CHAINTS_END_TIME")
+    end: float | None
     if given:
         end = float(given)
     else:

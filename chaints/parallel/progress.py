@@ -1,7 +1,11 @@
-"""What rank 0 tells the user during and after a sweep: progress, ETA, the table of cases."""
+"""What rank 0 tells the user during and after a sweep: progress, ETA, the table of cases.
+
+The log lines go to this module's logger (INFO); ``chaints sweep`` shows them on stderr.
+"""
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 import threading
@@ -11,6 +15,8 @@ from typing import Any, TextIO
 from tqdm import tqdm
 
 from ..schema.study import Study, StudyCase
+
+log = logging.getLogger(__name__)
 
 
 def _hms(seconds: float) -> str:
@@ -29,10 +35,23 @@ class Progress:
     """Done/total, failed, elapsed and ETA; a tqdm bar on a terminal, log lines otherwise.
 
     The ETA weighs the cases by their estimated cost (the longest run first).
-    ``mode`` is "auto", "bar", "log" or "none". In log mode every case that
-    is not ok gets a line, the others one line per :data:`LOG_INTERVAL` at
-    most (a batch log of 10^5 fast cases stays readable). Thread-safe: the
-    coordinator thread and rank 0's own worker both report.
+    In log mode every case that is not ok gets a line, the others one line per
+    :data:`LOG_INTERVAL` at most (a batch log of 10^5 fast cases stays
+    readable). Thread-safe: the coordinator thread and rank 0's own worker
+    both report.
+
+    Parameters
+    ----------
+    study
+        The study (its name labels the bar).
+    todo
+        The cases to run, with their estimated costs.
+    mode
+        ``"bar"`` (tqdm on ``stream``), ``"log"`` (lines through this module's
+        logger, INFO), ``"none"``, or ``"auto"``: a bar when ``stream`` is a
+        terminal, else log lines.
+    stream
+        The bar's stream (default ``sys.stderr``).
     """
 
     def __init__(
@@ -57,12 +76,15 @@ class Progress:
             )
 
     def eta(self) -> float:
+        """Seconds left, from the cost done so far (NaN before the first case)."""
         if self.done_cost <= 0:
             return math.nan
         el = time.perf_counter() - self.t0
         return el * (self.total_cost - self.done_cost) / self.done_cost
 
     def update(self, rec: dict[str, Any]) -> None:
+        """One case ended: ``rec`` is its record (``index``, ``status``, ``reason``,
+        ``wall``, ``rank``)."""
         with self.lock:
             self.done += 1
             self.failed += rec["status"] == "failed"
@@ -89,15 +111,29 @@ class Progress:
             )
             if rec["status"] != "ok":
                 line += f" ({rec['reason']})"
-            print(line, file=self.stream, flush=True)
+            log.info("%s", line)
 
     def close(self) -> None:
+        """End the bar (log mode: nothing to do)."""
         if self.bar is not None:
             self.bar.close()
 
 
 def format_table(rows: list[dict], limit: int = 60) -> str:
-    """The end-of-sweep table: one line a case (only failed ones beyond ``limit`` rows)."""
+    """The end-of-sweep table: one line a case (only those not ok beyond ``limit`` rows).
+
+    Parameters
+    ----------
+    rows
+        The rows of :attr:`chaints.parallel.sweep.SweepResult.rows`.
+    limit
+        The most rows shown in full.
+
+    Returns
+    -------
+    str
+        The table, its lines joined by newlines (no newline at the end).
+    """
     shown = rows if len(rows) <= limit else [r for r in rows if r["status"] != "ok"]
     w = max([len("case")] + [len(r["case"]) for r in shown])
     out = [f"{'case':<{w}}  {'status':<7} {'fall_ratio':>10} {'wall s':>7} {'run':>7}  reason"]

@@ -20,10 +20,12 @@ queue without an abort: no task starts after it, each request carries the
 worker's own stop request to the coordinator (which then asks for a stop on
 rank 0 too), and the coordinator answers every request with an empty batch,
 so every rank leaves :func:`run_queue` once its task in flight has returned
-(the caller's work function ends that task early). :func:`agreed_stop` then
-tells every rank whether any rank was stopped.
+(the caller's work function ends that task early).
+:meth:`chaints.parallel.collective.Collective.agreed_stop` then tells every rank
+whether any rank was stopped.
 
-Nothing here knows what a task is: :mod:`chaints.parallel.sweep` passes case indices.
+Nothing here knows what a task is: :mod:`chaints.parallel.sweep` passes case indices,
+:mod:`chaints.calibration.fit` the points of its model runs.
 The measurements behind the constants: benchmarks/README.md, "Task queue".
 """
 
@@ -32,15 +34,13 @@ from __future__ import annotations
 import sys
 import threading
 import time
-import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
 from mpi4py import MPI
 
 from .._util import interrupt
-from ..errors import InputError
+from .collective import abort
 
 TAG = 77
 POLL = 0.001  # seconds between the coordinator's probes while no request waits
@@ -54,16 +54,6 @@ SPREAD = 4  # a batch is at most 1/SPREAD of a rank's share of the tasks left
 WINDOW = 0.2  # seconds over which the coordinator's load sets the batch size
 
 
-def abort(comm: MPI.Comm, where: str) -> None:
-    """Print the current traceback and end every rank of ``comm``."""
-    sys.stderr.write(
-        f"chaints: fatal error on rank {comm.Get_rank()} ({where}):\n" + traceback.format_exc()
-    )
-    sys.stderr.flush()
-    time.sleep(0.2)  # MPICH's mpiexec, ending the job, may drop what it has not forwarded yet
-    comm.Abort(1)
-
-
 class Batcher:
     """How many tasks the coordinator hands out per request.
 
@@ -75,6 +65,13 @@ class Batcher:
     Whatever the size, a batch is at most 1/:data:`SPREAD` of an even share
     of the tasks left, so the last tasks go out one by one. Times are passed
     in, so benchmarks/queue_sim.py replays the same rule on simulated time.
+
+    Parameters
+    ----------
+    ranks
+        The ranks that compute tasks.
+    max_batch
+        The largest batch.
     """
 
     def __init__(self, ranks: int, max_batch: int = MAX_BATCH) -> None:
@@ -85,11 +82,28 @@ class Batcher:
         self.busy = 0.0  # serving, in the current window
 
     def size(self, left: int) -> int:
-        """Tasks for the next request, with ``left`` tasks not handed out."""
+        """Tasks for the next request, with ``left`` tasks not handed out.
+
+        Parameters
+        ----------
+        left
+            Tasks not handed out yet.
+
+        Returns
+        -------
+        int
+            At least 1, at most ``max_batch`` and 1/:data:`SPREAD` of an even share of ``left``.
+        """
         return max(1, min(self.k, left // (SPREAD * self.ranks)))
 
     def served(self, start: float, end: float) -> None:
-        """One request was served from ``start`` to ``end``."""
+        """One request was served from ``start`` to ``end`` (seconds, any clock).
+
+        Parameters
+        ----------
+        start, end
+            When serving the request began and ended.
+        """
         if self.start is None:
             self.start = start
         self.busy += end - start
@@ -176,17 +190,33 @@ def run_queue(
     root_computes: bool | None = None,
     max_batch: int = MAX_BATCH,
 ) -> None:
-    """Run ``work(task)`` for every task over the ranks of ``comm``.
+    """Run ``work(task)`` for every task over the ranks of ``comm`` (collective).
 
-    ``tasks`` (needed on rank 0 only) are handed out in order; each result
-    that is not None is passed to ``on_result`` on rank 0, one at a time.
-    Rank 0 computes tasks too if ``root_computes`` (default: on at most
-    :data:`ROOT_COMPUTES_MAX` ranks) and MPI allows threads. At most
-    ``max_batch`` tasks go out per request. On more than one rank, an
-    exception in ``work`` or ``on_result`` aborts every rank. A stop request
-    (:func:`chaints._util.interrupt.requested`) on any rank starts no more tasks:
-    every rank returns once its task in flight is done (see the module
+    Tasks are handed out in order; each result that is not None is passed to
+    ``on_result`` on rank 0, one at a time. On more than one rank, an
+    exception in ``work`` or ``on_result`` aborts every rank
+    (:func:`chaints.parallel.collective.abort`). A stop request
+    (:func:`chaints._util.interrupt.requested`) on any rank starts no more
+    tasks: every rank returns once its task in flight is done (see the module
     docstring), with some tasks not run.
+
+    Parameters
+    ----------
+    tasks
+        The tasks, in the order to hand them out (needed on rank 0 only); each must
+        pickle.
+    work
+        Runs one task on whichever rank it went to; its result must pickle.
+    comm
+        The ranks that share the tasks.
+    on_result
+        Rank 0: called with each result that is not None.
+    root_computes
+        Rank 0 computes tasks too (from its main thread, the coordinator in a helper
+        thread); default: on at most :data:`ROOT_COMPUTES_MAX` ranks. Only if MPI
+        allows threads (``MPI_THREAD_MULTIPLE``).
+    max_batch
+        The most tasks handed out per request (:class:`Batcher`).
     """
     rank, size = comm.Get_rank(), comm.Get_size()
     if size == 1:
@@ -261,49 +291,3 @@ def _worker(work: Callable[[Any], Any], comm: MPI.Comm) -> None:
             r = _call(work, task, comm)
             if r is not None:
                 results.append(r)
-
-
-def agreed_stop(comm: MPI.Comm) -> int:
-    """Collective: the signal of any rank's stop request (the largest), 0 when none has one.
-
-    Waits sleeping (like :func:`quiet_barrier`), so ranks still ending a task
-    cost the others no core.
-    """
-    if comm.Get_size() == 1:
-        return interrupt.requested()
-    mine = np.array([interrupt.requested()], dtype=np.int64)
-    out = np.zeros_like(mine)
-    req = comm.Iallreduce(mine, out, op=MPI.MAX)
-    while not req.Test():
-        time.sleep(0.01)
-    return int(out[0])
-
-
-def decided_on_root(
-    comm: MPI.Comm,
-    decide: Callable[[], Any],
-    errors: tuple[type[BaseException], ...] = (InputError,),
-) -> Any:
-    """Collective: ``decide()`` run on rank 0, its value on every rank.
-
-    One of ``errors`` raised by it (the user's input, a folder refused)
-    becomes an :class:`InputError` with its line on every rank, printed by
-    rank 0 only (``echo``): no rank is left waiting for the others.
-    """
-    payload: Any = None
-    if comm.Get_rank() == 0:
-        try:
-            payload = ("ok", decide())
-        except errors as err:
-            payload = ("error", str(err))
-    payload = comm.bcast(payload, root=0)
-    if payload[0] == "error":
-        raise InputError(payload[1], echo=comm.Get_rank() == 0)
-    return payload[1]
-
-
-def quiet_barrier(comm: MPI.Comm) -> None:
-    """A barrier that sleeps while it waits (MPICH's blocking one spins a core)."""
-    req = comm.Ibarrier()
-    while not req.Test():
-        time.sleep(0.05)

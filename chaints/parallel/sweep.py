@@ -14,7 +14,7 @@ rank that ran it, so the dataset is the same for any number of ranks.
 A failed simulation (TS divergence, SNES failure, ``max_steps``,
 ``max_wall``, an exception inside the case) is a complete case file with
 ``status = "failed"`` and its reason, and the sweep goes on. Anything else
-that goes wrong on a rank aborts the MPI job.
+that goes wrong on a rank aborts the MPI job (:mod:`chaints.parallel.collective`).
 
 A signal (SIGINT, SIGTERM, SIGUSR1: :mod:`chaints._util.interrupt`) on any rank
 stops the sweep within a step of each case in flight: those cases are not
@@ -22,6 +22,11 @@ written and not recorded (a rerun computes them), every rank's ledger is
 flushed, no dataset is built, and every rank raises
 :class:`~chaints.errors.Interrupted` (its ``message`` on rank 0 says what
 was kept).
+
+Nothing here prints: rank 0 logs the sweep's first line (INFO) and the
+parameter-box warnings (WARNING) to this module's logger, the progress lines
+to :mod:`chaints.parallel.progress`'s, and :meth:`SweepResult.report` is the
+end-of-sweep table that ``chaints sweep`` prints.
 
 PETSc options given as ``petsc_args`` reach every case; for options read at
 PETSc's start (``-log_view``) call :func:`chaints.solver.options.init` before
@@ -32,8 +37,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -45,7 +50,6 @@ from .._util.atomicfile import WriteError
 from .._util.provenance import history_line
 from ..errors import InputError, Interrupted, OutputError
 from ..model import metrics
-from ..model.state import warm_up
 from ..schema.box import box_summary
 from ..schema.case import Case
 from ..schema.study import Study, StudyCase, by_cost, load_study, parse_slice, seconds_per_cost
@@ -67,19 +71,50 @@ from ..store.folder import (
 from ..store.ledger import FOLDER as LEDGER_FOLDER
 from ..store.ledger import LedgerWriter
 from .batchjob import end_time
+from .collective import Collective
 from .progress import Progress, format_table
-from .queue import abort, agreed_stop, decided_on_root, quiet_barrier, run_queue
+from .queue import run_queue
+
+log = logging.getLogger(__name__)
+
+
+def _ranks(size: int) -> str:
+    return f"{size} rank{'s' if size > 1 else ''}"
 
 
 @dataclasses.dataclass
 class SweepResult:
     """Outcome of :func:`run_study`, the same on every rank (``rows`` on rank 0 only).
 
-    ``deferred`` counts the cases not started because the batch job would
-    have ended first (:mod:`chaints.parallel.batchjob`): a rerun computes them.
-    ``rows`` has one record per case of the study (or slice): ``case``,
-    ``file``, ``status``, ``reason``, ``rank``, ``wall``, ``skipped``,
-    ``fall_ratio``.
+    Attributes
+    ----------
+    cases
+        Cases of the study (or of the slice).
+    ran
+        Cases run by this call (the deferred ones not counted).
+    failed
+        Cases whose status is ``"failed"``, run now or before.
+    deferred
+        Cases not started because the batch job would have ended first
+        (:mod:`chaints.parallel.batchjob`): a rerun computes them.
+    dataset
+        The dataset written (:func:`chaints.store.dataset.build`), None for a slice.
+    rows
+        One record per case of the study (or slice), in study order: ``case``,
+        ``file``, ``status``, ``reason``, ``rank``, ``wall``, ``skipped``,
+        ``fall_ratio`` (and ``index`` of the cases run now).
+    skipped
+        Cases done before, not run again.
+    wall
+        Seconds from the first case handed out to the end of the last.
+    ranks
+        Ranks of the communicator that ran the sweep.
+    dataset_wall
+        Seconds the dataset took to build (NaN: none was built).
+    slice_spec
+        The slice run ("K/M"), None for the whole study.
+    output
+        The study's output folder.
     """
 
     cases: int
@@ -88,6 +123,36 @@ class SweepResult:
     deferred: int
     dataset: Path | None
     rows: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    skipped: int = 0
+    wall: float = math.nan
+    ranks: int = 1
+    dataset_wall: float = math.nan
+    slice_spec: str | None = None
+    output: Path | None = None
+
+    def summary_line(self) -> str:
+        """The line under the table: cases run, skipped, failed, deferred; wall time."""
+        deferred = self.deferred
+        return (
+            f"{self.cases} cases: {self.ran} run, {self.skipped} skipped, {self.failed} failed"
+            + (f", {deferred} deferred to a rerun (the job's time is up)" if deferred else "")
+            + f"; wall {self.wall:.1f} s on {_ranks(self.ranks)}"
+        )
+
+    def report(self) -> str:
+        """What ``chaints sweep`` prints on stdout (rank 0): the table of cases
+        (:func:`~chaints.parallel.progress.format_table`), :meth:`summary_line`, and the
+        dataset's line (a slice: how to merge the slices)."""
+        lines = [format_table(self.rows), self.summary_line()]
+        if self.dataset is not None:
+            lines.append(
+                f"dataset: {self.dataset} ({self.cases} cases in {self.dataset_wall:.1f} s)"
+            )
+        elif self.slice_spec is not None:
+            lines.append(
+                f"slice {self.slice_spec} done; when every slice is: chaints merge {self.output}"
+            )
+        return "\n".join(lines)
 
 
 def run_one(
@@ -95,7 +160,28 @@ def run_one(
 ) -> dict[str, Any]:
     """Run one case into its file and the rank's ledger; a small record of it for rank 0.
 
-    A case stopped by a signal (``"interrupted"``) is neither written nor recorded.
+    A case stopped by a signal (``"interrupted"``) is neither written nor
+    recorded. A case file or ledger record the disk refuses (``"unwritten"``)
+    asks the sweep to stop (:data:`~chaints._util.interrupt.WRITE_REFUSED`).
+
+    Parameters
+    ----------
+    study
+        The study (its output folder, its attributes for the case file).
+    sc
+        The case.
+    petsc_args
+        PETSc options for the case.
+    rank
+        This rank, for the record.
+    ledger
+        This rank's ledger.
+
+    Returns
+    -------
+    dict
+        The case's record: ``index``, ``status``, ``reason``, ``rank``, ``wall``,
+        ``skipped``, ``fall_ratio``.
     """
     path = case_path(study, sc)
     t0 = time.perf_counter()
@@ -175,6 +261,17 @@ class CaseRunner:
     and the 90th percentile of this rank's seconds per cost so far; a case
     that would end after the job's end time (:func:`chaints.parallel.batchjob.end_time`)
     is deferred, not started: nothing is written and a rerun computes it.
+
+    Parameters
+    ----------
+    study
+        The study.
+    petsc_args
+        PETSc options for every case.
+    rank
+        This rank.
+    end
+        The job's end time (seconds since the epoch), None: no limit.
     """
 
     def __init__(self, study: Study, petsc_args: list[str], rank: int, end: float | None) -> None:
@@ -211,7 +308,7 @@ def _skipped_row(summary: dict[str, Any] | None) -> dict[str, Any]:
 
 
 def _load(
-    study: Study | str | Path, output: str | Path | None, slice_spec: str | None, comm: MPI.Comm
+    group: Collective, study: Study | str | Path, output: str | Path | None, slice_spec: str | None
 ) -> tuple[Study, list[StudyCase]]:
     """The study and this run's part of it, validated on rank 0; an InputError on every rank."""
 
@@ -224,8 +321,8 @@ def _load(
         part = study.cases if slice_spec is None else study.slice(*parse_slice(slice_spec))
         return study, [sc.index for sc in part]
 
-    study, part_idx = decided_on_root(comm, decide)
-    return study, [study.cases[i] for i in part_idx]
+    loaded, part_idx = group.decide(decide)
+    return loaded, [loaded.cases[i] for i in part_idx]
 
 
 def run_study(
@@ -239,185 +336,294 @@ def run_study(
     progress: str = "auto",
     history: str | None = None,
 ) -> SweepResult:
-    """Run every case of ``study`` (a :class:`~chaints.schema.study.Study` or a study file).
+    """Run every case of ``study`` not done yet, then build its dataset; collective over ``comm``.
 
-    Collective over ``comm`` (default ``MPI.COMM_WORLD``). Writes the case
-    files and, unless ``slice_spec`` ("K/M") asks for one slice only, the
-    dataset (:func:`chaints.store.dataset.build`). A bad study raises
-    :class:`~chaints.errors.InputError` on every rank before anything runs.
-    SIGINT, SIGTERM and SIGUSR1 stop it (from the main thread: the handlers
-    of :func:`chaints._util.interrupt.handling`): :class:`~chaints.errors.Interrupted`
-    on every rank, the cases in flight left for a rerun.
+    Writes the case files and, unless ``slice_spec`` asks for one slice
+    only, the dataset (:func:`chaints.store.dataset.build`). Prints nothing:
+    rank 0 logs the first line and the parameter-box warnings (this module's
+    logger), and the progress lines in ``"log"`` mode; the table is
+    :meth:`SweepResult.report`. SIGINT, SIGTERM and SIGUSR1 stop it (from the
+    main thread: the handlers of :func:`chaints._util.interrupt.handling`).
+
+    Parameters
+    ----------
+    study
+        A :class:`~chaints.schema.study.Study`, or a study file.
+    comm
+        The ranks that share the cases (default ``MPI.COMM_WORLD``); every one calls.
+    petsc_args
+        PETSc options for every case (``["-ts_type", "arkimex"]``).
+    output
+        The output folder, instead of the study's.
+    restart
+        Recompute every case, those already done (or failed) too.
+    slice_spec
+        ``"K/M"``: only slice K of M (:meth:`~chaints.schema.study.Study.slice`); no
+        dataset (``chaints merge`` builds it).
+    progress
+        Rank 0's progress: ``"bar"`` (tqdm on stderr), ``"log"`` (lines through the
+        logger of :mod:`chaints.parallel.progress`, INFO), ``"none"``, or ``"auto"``: a
+        bar when stderr is a terminal, else log lines.
+    history
+        The dataset's ``history`` line (default: the command that ran,
+        :func:`chaints._util.provenance.history_line`).
+
+    Returns
+    -------
+    SweepResult
+        The counts, on every rank; the table's rows on rank 0.
+
+    Raises
+    ------
+    InputError
+        On every rank, before any case runs: a bad study or slice, an output folder
+        that cannot be written or is too small, a solver option PETSc does not know.
+    OutputError
+        On every rank: the disk refused a case file, the ledger or the dataset; its
+        line (rank 0) says what was kept. When only the dataset was refused, its
+        ``result`` is the :class:`SweepResult` of the cases (no dataset).
+    Interrupted
+        On every rank, after a signal: the cases in flight are left for a rerun; its
+        ``message`` (rank 0) says what was kept.
     """
-    comm = (comm or MPI.COMM_WORLD).Dup()
-    try:
-        with interrupt.handling():
-            study, part = _load(study, output, slice_spec, comm)
-            options.init(list(petsc_args))
-            return _run(study, part, list(petsc_args), comm, restart, slice_spec, progress, history)
-    finally:
-        comm.Free()
+    with Collective(comm, where="sweep") as group:
+        loaded, part = _load(group, study, output, slice_spec)
+        options.init(list(petsc_args))
+        run = SweepRun(
+            group, loaded, part, list(petsc_args), restart, slice_spec, progress, history
+        )
+        return run.run()
 
 
-def _run(
-    study: Study,
-    part: list[StudyCase],
-    petsc_args: list[str],
-    comm: MPI.Comm,
-    restart: bool,
-    slice_spec: str | None,
-    progress: str,
-    history: str | None,
-) -> SweepResult:
-    size = comm.Get_size()
-    try:
-        warm_up_ranks(comm)
-        todo, results = _plan(study, part, restart, slice_spec, petsc_args, comm)
+@dataclasses.dataclass
+class SweepRun:
+    """One rank's part of a :func:`run_study` call: what it was asked, then what it learns.
+
+    :meth:`run` takes the steps in order: plan (rank 0 checks the inputs,
+    prepares the folder, chooses the cases, announces them), execute (the
+    queue), then rank 0's tally and dataset. The fields after ``history`` are
+    filled in on the way.
+    """
+
+    group: Collective
+    study: Study
+    part: list[StudyCase]
+    petsc_args: list[str]
+    restart: bool = False
+    slice_spec: str | None = None
+    progress: str = "auto"
+    history: str | None = None
+    #: the cases to run, most expensive first (every rank)
+    todo: list[StudyCase] = dataclasses.field(default_factory=list)
+    #: rank 0: the output folder's results as they were before this run
+    results: Results | None = None
+    #: rank 0: the record of every case run now (or stopped, deferred), by index
+    records: dict[int, dict[str, Any]] = dataclasses.field(default_factory=dict)
+
+    def run(self) -> SweepResult:
+        """Plan, execute, tally: the whole sweep on this rank (collective)."""
+        group = self.group
+        group.stopped_line = self.stopped_line
+        group.warm_up()
+        self.plan()
         t0 = time.perf_counter()
-        records, signum, ledger_refused = _execute(study, todo, petsc_args, comm, progress)
-        if signum and signum != interrupt.WRITE_REFUSED:  # every rank's ledger is flushed
-            line = ""
-            if comm.Get_rank() == 0:
-                line = _stopped_line(study, part, todo, records, results, restart, signum)
-            raise Interrupted(signum, line)
-        quiet_barrier(comm)  # every rank's ledger is flushed before rank 0 reads it
-        result = refused = None
-        if comm.Get_rank() == 0:
-            refused = _unwritten_line(study, part, records, ledger_refused)
+        ledger_refused = self.execute()
+        if group.stopped:  # every rank's ledger is flushed; the line is stopped_line's
+            raise Interrupted(group.stopped)
+        group.barrier()  # every rank's ledger is flushed before rank 0 reads it
+        result = None
+        refused = None
+        if group.rank == 0:
+            refused = self.unwritten_line(ledger_refused)
             if refused is None:
-                wall = time.perf_counter() - t0
-                try:
-                    result = _finish(
-                        study,
-                        part,
-                        todo,
-                        records,
-                        results,
-                        petsc_args,
-                        slice_spec,
-                        history,
-                        wall,
-                        size,
-                    )
-                except WriteError as err:
-                    refused = f"{err}; every case file is kept: free space and run chaints merge"
-        if size > 1:
-            quiet_barrier(comm)
+                result = self.tally(time.perf_counter() - t0)
+                refused = self.build_dataset(result)
+        if group.size > 1:
+            group.barrier()
             mine = None if result is None else dataclasses.replace(result, rows=[])
-            refused, shared = comm.bcast((refused, mine), root=0)
+            refused, shared = group.share((refused, mine))
             result = result or shared
         if refused is not None:
-            raise OutputError(refused, echo=comm.Get_rank() == 0)
+            raise OutputError(refused, echo=group.rank == 0, result=result)
+        assert result is not None  # no refusal: rank 0 tallied, and shared it
         return result
-    except (Interrupted, InputError, OutputError):
-        raise
-    except BaseException:
-        if size == 1:
-            raise
-        abort(comm, "sweep")
-        raise  # not reached
 
+    # ---------------------------------------------------------------- the plan
 
-def _stopped_line(
-    study: Study,
-    part: list[StudyCase],
-    todo: list[StudyCase],
-    records: dict[int, dict],
-    results: Results,
-    restart: bool,
-    signum: int,
-) -> str:
-    """Rank 0: the one line of an interrupted sweep, what it kept and what a rerun does."""
-    in_flight = sum(r["status"] == "interrupted" for r in records.values())
-    run = {sc.index for sc in todo}
-    done = {sc.index for sc in part if sc.index not in run or (restart and results.done(sc))}
-    done |= {i for i, r in records.items() if r["status"] in ("ok", "failed")}
-    rest = "compute the rest" if len(done) < len(part) else "build the dataset"
-    again = "the same command without --restart" if restart else "the same command"
-    return (
-        f"interrupted ({interrupt.name(signum)}): {len(done)} of {len(part)} cases done and kept "
-        f"in {study.output}; {in_flight} in flight not recorded; rerun {again} to {rest}"
-    )
+    def plan(self) -> None:
+        """The cases left to run (:attr:`todo`), most expensive first, decided on rank 0.
 
+        Before anything is written, rank 0 checks the output folder and the solver
+        options (:meth:`check_inputs`); a problem, or a folder that cannot take the
+        cases left (:meth:`choose_cases`), is an :class:`InputError` on every rank.
+        Rank 0 then announces them (:meth:`announce`).
+        """
 
-def _unwritten_line(
-    study: Study, part: list[StudyCase], records: dict[int, dict], ledger_refused: str | None
-) -> str | None:
-    """Rank 0: the one line of a sweep whose results the disk refused (None: it took all)."""
-    refused = [r["reason"] for r in records.values() if r["status"] == "unwritten"]
-    if ledger_refused:
-        refused.append(ledger_refused)
-    if not refused:
-        return None
-    kept = Results(study, verify=False, warn=lambda line: None)
-    done = sum(kept.done(sc) for sc in part)
-    return (
-        f"{refused[0]}; {done} of {len(part)} cases kept in {study.output}: free space "
-        "(or make the folder writable) and rerun the same command"
-    )
+        def decide() -> list[int]:
+            self.check_inputs()
+            self.prepare_folder()
+            return [sc.index for sc in self.choose_cases()]
 
+        todo = self.group.decide(decide, errors=(InputError, WriteError))
+        self.todo = [self.study.cases[i] for i in todo]
+        if self.group.rank == 0:
+            self.announce()
 
-def warm_up_ranks(comm: MPI.Comm) -> None:
-    """numba's cache: the kernels compiled once on rank 0, then loaded by the others.
+    def check_inputs(self) -> None:
+        """Rank 0: the output folder can be written
+        (:func:`chaints.store.folder.check_output`), and PETSc knows the solver options
+        of each distinct solver set-up (:func:`check_solver_options`)."""
+        check_output(self.study.output)
+        for case in _solver_variants(self.part):
+            check_solver_options(case, self.petsc_args)
 
-    The queue starts once every rank is ready: otherwise rank 0 takes the
-    first cases while the others still load the cache, and a short study may
-    run on rank 0 alone.
-    """
-    if comm.Get_rank() == 0:
-        warm_up()
-    quiet_barrier(comm)
-    if comm.Get_rank() != 0:
-        warm_up()
-    quiet_barrier(comm)
+    def prepare_folder(self) -> None:
+        """Rank 0: the output folder made, an old flat layout adopted, ``study.json``
+        written, the temporary files a killed run left for these cases removed."""
+        self.study.output.mkdir(parents=True, exist_ok=True)
+        adopt_flat_layout(self.study.output)
+        write_study_file(self.study)
+        clean_stale(self.study, self.part)
 
+    def choose_cases(self) -> list[StudyCase]:
+        """Rank 0: the cases not done (all with ``restart``), most expensive first, once
+        the folder is known to have room for them; keeps the folder's :attr:`results`."""
+        self.results = results = Results(self.study)
+        todo = [sc for sc in by_cost(self.part) if self.restart or not results.done(sc)]
+        check_output(self.study.output, estimate_bytes(self.study, todo))
+        return todo
 
-def _plan(
-    study: Study,
-    part: list[StudyCase],
-    restart: bool,
-    slice_spec: str | None,
-    petsc_args: list[str],
-    comm: MPI.Comm,
-) -> tuple[list[StudyCase], Results | None]:
-    """The cases left to run, most expensive first, decided on rank 0 from the output folder.
-
-    Before anything is written, rank 0 checks the output folder (writable, room
-    for the cases left: :func:`chaints.store.folder.check_output`) and the solver
-    options of each distinct solver set-up (:func:`check_solver_options`); a
-    problem is an :class:`InputError` on every rank. Rank 0 also gets the
-    folder's :class:`~chaints.store.folder.Results` as they were.
-    """
-    results = None
-
-    def decide() -> list[int]:
-        nonlocal results
-        check_output(study.output)
-        for case in _solver_variants(part):
-            check_solver_options(case, petsc_args)
-        study.output.mkdir(parents=True, exist_ok=True)
-        adopt_flat_layout(study.output)
-        write_study_file(study)
-        clean_stale(study, part)
-        results = Results(study)
-        todo = [sc for sc in by_cost(part) if restart or not results.done(sc)]
-        check_output(study.output, estimate_bytes(study, todo))
-        return [sc.index for sc in todo]
-
-    todo_idx = decided_on_root(comm, decide, errors=(InputError, WriteError))
-    if comm.Get_rank() == 0:
-        where = "" if slice_spec is None else f" (slice {slice_spec})"
-        size = comm.Get_size()
-        print(
-            f"chaints sweep {study.name}{where}: {len(part)} cases, "
-            f"{len(part) - len(todo_idx)} already done, {len(todo_idx)} to run on {size} "
-            f"rank{'s' if size > 1 else ''}; output {study.output}",
-            file=sys.stderr,
-            flush=True,
+    def announce(self) -> None:
+        """Rank 0: the sweep's first line (INFO), then the parameter-box warnings."""
+        study, part, todo = self.study, self.part, self.todo
+        where = "" if self.slice_spec is None else f" (slice {self.slice_spec})"
+        log.info(
+            "chaints sweep %s%s: %d cases, %d already done, %d to run on %s; output %s",
+            study.name,
+            where,
+            len(part),
+            len(part) - len(todo),
+            len(todo),
+            _ranks(self.group.size),
+            study.output,
         )
         for line in box_summary(part, study.sweep):  # run anyway: the user is told
-            print(f"chaints: warning: {study.name}: {line}", file=sys.stderr, flush=True)
-    return [study.cases[i] for i in todo_idx], results
+            log.warning("%s: %s", study.name, line)
+
+    # ---------------------------------------------------------------- the queue
+
+    def execute(self) -> str | None:
+        """Run :attr:`todo` through the queue; rank 0 gets every case's :attr:`records`.
+
+        Ends with the ranks' agreement on a stop (a signal is then in the
+        group's :attr:`~Collective.stopped`); returns, on every rank, the line of a
+        ledger write some rank's disk refused (None: none was).
+        """
+        group = self.group
+        rank = group.rank
+        end = group.share(end_time() if rank == 0 else None)
+        prog = Progress(self.study, self.todo, mode=self.progress) if rank == 0 else None
+
+        def on_result(rec: dict[str, Any]) -> None:
+            self.records[rec["index"]] = rec
+            if prog is not None and rec["status"] != "interrupted":
+                prog.update(rec)
+
+        by_index = {sc.index: sc for sc in self.todo}
+        runner = CaseRunner(self.study, self.petsc_args, rank, end)
+        run_queue(
+            [sc.index for sc in self.todo], lambda i: runner(by_index[i]), group.comm, on_result
+        )
+        refused = None
+        try:
+            runner.ledger.flush()
+        except WriteError as err:  # the cases' files are on disk: a rerun finds them
+            refused = str(err)
+            interrupt.request(interrupt.WRITE_REFUSED)
+        if prog is not None:
+            prog.close()
+        group.agreed_stop()
+        if group.size > 1:
+            refused = next((r for r in group.comm.allgather(refused) if r), None)
+        return refused
+
+    # ---------------------------------------------------------------- the end
+
+    def tally(self, wall: float) -> SweepResult:
+        """Rank 0: the table of cases and the counts (``wall``: the seconds the cases took)."""
+        results = self.results
+        assert results is not None  # rank 0 planned
+        rows = [
+            {
+                "case": sc.label(),
+                "file": sc.filename,
+                **(self.records.get(sc.index) or _skipped_row(results.summary(sc))),
+            }
+            for sc in self.part
+        ]
+        deferred = sum(r["status"] == "deferred" for r in rows)
+        return SweepResult(
+            cases=len(rows),
+            ran=len(self.todo) - deferred,
+            failed=sum(r["status"] == "failed" for r in rows),
+            deferred=deferred,
+            dataset=None,
+            rows=rows,
+            skipped=len(rows) - len(self.todo),
+            wall=wall,
+            ranks=self.group.size,
+            slice_spec=self.slice_spec,
+            output=self.study.output,
+        )
+
+    def build_dataset(self, result: SweepResult) -> str | None:
+        """Rank 0: the dataset into ``result`` (not for a slice); the line of a refusal."""
+        if self.slice_spec is not None:
+            return None
+        t0 = time.perf_counter()
+        try:
+            result.dataset = build(
+                self.study,
+                history=self.history or history_line(size=self.group.size),
+                petsc_options=self.petsc_args,
+            )
+        except WriteError as err:
+            return f"{err}; every case file is kept: free space and run chaints merge"
+        result.dataset_wall = time.perf_counter() - t0
+        return None
+
+    def stopped_line(self, signum: int) -> str:
+        """Rank 0: the one line of an interrupted sweep, what it kept and what a rerun does."""
+        records, part, results = self.records, self.part, self.results
+        in_flight = sum(r["status"] == "interrupted" for r in records.values())
+        run = {sc.index for sc in self.todo}
+        done = {
+            sc.index
+            for sc in part
+            if sc.index not in run or (self.restart and results is not None and results.done(sc))
+        }
+        done |= {i for i, r in records.items() if r["status"] in ("ok", "failed")}
+        rest = "compute the rest" if len(done) < len(part) else "build the dataset"
+        again = "the same command without --restart" if self.restart else "the same command"
+        return (
+            f"interrupted ({interrupt.name(signum)}): {len(done)} of {len(part)} cases done and "
+            f"kept in {self.study.output}; {in_flight} in flight not recorded; rerun {again} to "
+            f"{rest}"
+        )
+
+    def unwritten_line(self, ledger_refused: str | None) -> str | None:
+        """Rank 0: the one line of a sweep whose results the disk refused (None: it took all)."""
+        refused = [r["reason"] for r in self.records.values() if r["status"] == "unwritten"]
+        if ledger_refused:
+            refused.append(ledger_refused)
+        if not refused:
+            return None
+        kept = Results(self.study, verify=False, warn=lambda line: None)
+        done = sum(kept.done(sc) for sc in self.part)
+        return (
+            f"{refused[0]}; {done} of {len(self.part)} cases kept in {self.study.output}: free "
+            "space (or make the folder writable) and rerun the same command"
+        )
 
 
 def _solver_variants(part: list[StudyCase]) -> list[Case]:
@@ -427,78 +633,3 @@ def _solver_variants(part: list[StudyCase]) -> list[Case]:
         key = json.dumps([sc.case.ts_type, sc.case.petsc], sort_keys=True)
         seen.setdefault(key, sc.case)
     return list(seen.values())
-
-
-def _execute(
-    study: Study, todo: list[StudyCase], petsc_args: list[str], comm: MPI.Comm, progress: str
-) -> tuple[dict[int, dict], int, str | None]:
-    """Run ``todo`` through the queue: rank 0 gets every case's record by index; every rank
-    the signal that stopped the queue on some rank (0: none did; or
-    :data:`~chaints._util.interrupt.WRITE_REFUSED`) and a ledger write some rank's disk refused."""
-    rank = comm.Get_rank()
-    end = comm.bcast(end_time() if rank == 0 else None, root=0)
-    records: dict[int, dict] = {}
-    prog = Progress(study, todo, mode=progress) if rank == 0 else None
-
-    def on_result(rec: dict) -> None:
-        records[rec["index"]] = rec
-        if rec["status"] != "interrupted":
-            prog.update(rec)
-
-    by_index = {sc.index: sc for sc in todo}
-    runner = CaseRunner(study, petsc_args, rank, end)
-    run_queue([sc.index for sc in todo], lambda i: runner(by_index[i]), comm, on_result)
-    refused = None
-    try:
-        runner.ledger.flush()
-    except WriteError as err:  # the cases' files are on disk: a rerun finds them
-        refused = str(err)
-        interrupt.request(interrupt.WRITE_REFUSED)
-    if prog is not None:
-        prog.close()
-    signum = agreed_stop(comm)
-    if comm.Get_size() > 1:
-        refused = next((r for r in comm.allgather(refused) if r), None)
-    return records, signum, refused
-
-
-def _finish(
-    study: Study,
-    part: list[StudyCase],
-    todo: list[StudyCase],
-    records: dict[int, dict],
-    results: Results,
-    petsc_args: list[str],
-    slice_spec: str | None,
-    history: str | None,
-    wall: float,
-    size: int,
-) -> SweepResult:
-    """Rank 0: the table of cases, then the dataset (unless this was one slice)."""
-    rows = [
-        {
-            "case": sc.label(),
-            "file": sc.filename,
-            **(records.get(sc.index) or _skipped_row(results.summary(sc))),
-        }
-        for sc in part
-    ]
-    failed = sum(r["status"] == "failed" for r in rows)
-    deferred = sum(r["status"] == "deferred" for r in rows)
-    print(format_table(rows))
-    ran = len(todo) - deferred
-    print(
-        f"{len(rows)} cases: {ran} run, {len(rows) - len(todo)} skipped, {failed} failed"
-        + (f", {deferred} deferred to a rerun (the job's time is up)" if deferred else "")
-        + f"; wall {wall:.1f} s on {size} rank{'s' if size > 1 else ''}"
-    )
-    dataset = None
-    if slice_spec is None:
-        t0 = time.perf_counter()
-        dataset = build(study, history=history or history_line(size=size), petsc_options=petsc_args)
-        print(f"dataset: {dataset} ({len(rows)} cases in {time.perf_counter() - t0:.1f} s)")
-    else:
-        print(f"slice {slice_spec} done; when every slice is: chaints merge {study.output}")
-    return SweepResult(
-        cases=len(rows), ran=ran, failed=failed, deferred=deferred, dataset=dataset, rows=rows
-    )
