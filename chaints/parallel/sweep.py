@@ -390,7 +390,14 @@ def run_study(
         loaded, part = _load(group, study, output, slice_spec)
         options.init(list(petsc_args))
         run = SweepRun(
-            group, loaded, part, list(petsc_args), restart, slice_spec, progress, history
+            group,
+            loaded,
+            part,
+            list(petsc_args),
+            restart=restart,
+            slice_spec=slice_spec,
+            progress=progress,
+            history=history,
         )
         return run.run()
 
