@@ -8,12 +8,15 @@ stopped by a signal raises :class:`Interrupted`: exit status 128 + the signal
 
 from __future__ import annotations
 
+from typing import Any
+
 # The exit status of every ``chaints`` command; the docs' table of exit codes is made from
 # these comments (docs/_ext/chaints_tables.py), with the signals' 128 + signum after them.
 #: done: the case or every case of the sweep ran ok, the fit converged
 EXIT_OK = 0
 #: a simulation failed (the reason is printed and kept in its file; a sweep still writes its
-#: dataset), the disk refused a result, or the fit stopped without converging
+#: dataset), the disk refused a result, the fit stopped without converging, or the command
+#: needs an extra that is not installed (petsc4py and mpi4py, matplotlib: one line names it)
 EXIT_FAILED = 1
 #: bad input: one line names the key, the value and what is allowed (case, study, fit or plot
 #: input, PETSc options, an output folder that cannot be written); nothing ran
@@ -38,11 +41,14 @@ class OutputError(OSError):
     """Results the disk refused (full, read-only): one line naming the file and what was kept.
 
     The command exits with :data:`EXIT_FAILED`; ``echo=False`` as for :class:`InputError`.
+    ``result``: what was done all the same, when there is something to show (a sweep
+    whose dataset alone was refused: its :class:`~chaints.parallel.sweep.SweepResult`).
     """
 
-    def __init__(self, message: str, *, echo: bool = True) -> None:
+    def __init__(self, message: str, *, echo: bool = True, result: Any = None) -> None:
         super().__init__(message)
         self.echo = echo
+        self.result = result
 
     def __str__(self) -> str:
         return str(self.args[0])
