@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from ._util import interrupt
 from ._util.atomicfile import WriteError
@@ -42,6 +42,12 @@ from .errors import (
 )
 from .solver.options import init, split_petsc_args
 
+if TYPE_CHECKING:  # the layers a command drives are imported when it runs (the module doc)
+    from .calibration.fit import FitResult
+    from .solver.run import CaseResult
+
+_Commands = argparse._SubParsersAction  # what add_subparsers returns: each command adds its parser
+
 #: the optional modules a command may miss, and the extra that installs each
 EXTRAS = {"petsc4py": "petsc", "mpi4py": "petsc", "matplotlib": "plot", "PIL": "plot"}
 
@@ -51,7 +57,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def _add_run(sub) -> None:
+def _add_run(sub: _Commands) -> None:
     p = sub.add_parser(
         "run",
         help="simulate one case file",
@@ -106,11 +112,11 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
-def _json_default(value):
+def _json_default(value: object) -> str:
     return str(value)
 
 
-def _print_summary(case_path: Path, res) -> None:
+def _print_summary(case_path: Path, res: CaseResult) -> None:
     from .schema.quantities import METRICS
 
     print(f"{case_path}: {res.status}" + (f" ({res.reason})" if res.reason else ""))
@@ -147,7 +153,7 @@ def _key_value(text: str) -> tuple[str, str]:
     return key.strip(), value.strip()
 
 
-def _add_plot(sub) -> None:
+def _add_plot(sub: _Commands) -> None:
     p = sub.add_parser(
         "plot",
         help="figures from case files or a sweep dataset",
@@ -254,7 +260,7 @@ def _cmd_plot(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
-def _add_sweep(sub) -> None:
+def _add_sweep(sub: _Commands) -> None:
     p = sub.add_parser(
         "sweep",
         help="run a parameter study (MPI: mpiexec -n N chaints sweep ...)",
@@ -332,7 +338,7 @@ def _cmd_sweep(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_FAILED if res.failed else EXIT_INCOMPLETE if res.deferred else EXIT_OK
 
 
-def _add_merge(sub) -> None:
+def _add_merge(sub: _Commands) -> None:
     p = sub.add_parser(
         "merge",
         help="rebuild a study's dataset from its case files",
@@ -354,7 +360,7 @@ def _cmd_merge(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
-def _add_status(sub) -> None:
+def _add_status(sub: _Commands) -> None:
     p = sub.add_parser(
         "status",
         help="done, failed and remaining cases of a sweep's output folder",
@@ -379,7 +385,7 @@ def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
-def _add_fit(sub) -> None:
+def _add_fit(sub: _Commands) -> None:
     p = sub.add_parser(
         "fit",
         help="fit model parameters to a filmed tip track (PETSc TAO; MPI: mpiexec -n N)",
@@ -417,7 +423,7 @@ def _cmd_fit(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK if res.converged else EXIT_FAILED
 
 
-def _fit_summary(res) -> str:
+def _fit_summary(res: FitResult) -> str:
     lines = [
         f"fit: {res.status} after {res.evaluations} runs ({res.failed} failed), "
         f"{res.iterations} TAO iterations of {res.tao_type}, {res.wall:.1f} s"
@@ -484,8 +490,8 @@ class _Stderr(logging.StreamHandler):
     def __init__(self) -> None:
         logging.Handler.__init__(self)
 
-    @property  # type: ignore[override]
-    def stream(self):
+    @property
+    def stream(self) -> TextIO:
         return sys.stderr
 
 
@@ -516,7 +522,8 @@ COMMANDS: dict[str, tuple[Callable, Callable]] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    if not faulthandler.is_enabled():  # a crash in a compiled kernel prints the Python stack
+    # a crash in a compiled kernel prints the Python stack
+    if sys.__stderr__ is not None and not faulthandler.is_enabled():
         faulthandler.enable(sys.__stderr__)
     ours, petsc_args = split_petsc_args(list(sys.argv[1:] if argv is None else argv))
     parser = _Parser(

@@ -53,6 +53,7 @@ from ..parallel.queue import run_queue
 from ..schema.study import unit_sample
 from ..solver import options
 from ..solver.check import check_solver_options
+from ..solver.reasons import code_of
 from ..solver.run import run_case, versions
 from ..store.folder import check_output
 from . import report, uncertainty
@@ -514,7 +515,7 @@ def _solve(ev: Evaluator, start: Evaluation, progress: bool) -> _Solved:
     tao.setType(DEFAULT_TYPE)
     tao.setMaximumFunctionEvaluations(MAX_FUNCS)
     x = PETSc.Vec().createSeq(k, comm=PETSc.COMM_SELF)
-    x.setArray(start.u)
+    x.setArray(start.u)  # type: ignore[arg-type]  # petsc4py's stubs: a Sequence, not an array
     lower, upper = x.duplicate(), x.duplicate()
     lower.set(0.0)
     upper.set(1.0)
@@ -536,25 +537,25 @@ def _solve(ev: Evaluator, start: Evaluation, progress: bool) -> _Solved:
         cols = [(e.residual - centre.residual) / steps[j] for j, e in enumerate(runs)]
         return centre, np.column_stack(cols)
 
-    def residual_cb(tao, X, F) -> None:
-        F.setArray(at(X).residual)
+    def residual_cb(tao: PETSc.TAO, X: PETSc.Vec, F: PETSc.Vec) -> None:
+        F.setArray(at(X).residual)  # type: ignore[arg-type]  # stubs: a Sequence, not an array
 
-    def jacobian_cb(tao, X, Jm, P) -> None:
+    def jacobian_cb(tao: PETSc.TAO, X: PETSc.Vec, Jm: PETSc.Mat, P: PETSc.Mat) -> None:
         _, jac = derivative(X)
-        Jm.setValues(range(m), range(k), jac.ravel())
+        Jm.setValues(range(m), range(k), jac.ravel())  # type: ignore[arg-type]  # as above
         Jm.assemble()
 
-    def objective_cb(tao, X) -> float:
+    def objective_cb(tao: PETSc.TAO, X: PETSc.Vec) -> float:
         return at(X).cost
 
-    def gradient_cb(tao, X, G) -> None:
+    def gradient_cb(tao: PETSc.TAO, X: PETSc.Vec, G: PETSc.Vec) -> None:
         centre, jac = derivative(X)
         G.setArray(jac.T @ centre.residual)
 
     best_costs: list[float] = []
     stalled: list[int] = []
 
-    def monitor(tao) -> None:
+    def monitor(tao: PETSc.TAO) -> None:
         it = tao.getIterationNumber()
         best = min(e.cost for e in ev.history)
         best_costs.append(best)
@@ -563,7 +564,8 @@ def _solve(ev: Evaluator, start: Evaluation, progress: bool) -> _Solved:
             STALL_RTOL * best
         ):
             stalled.append(it)
-            tao.setConvergedReason(PETSc.TAO.ConvergedReason.CONVERGED_USER)
+            # the stubs type the named reasons as int, setConvergedReason as their class
+            tao.setConvergedReason(PETSc.TAO.ConvergedReason.CONVERGED_USER)  # type: ignore[arg-type]
 
     tao.setResidual(residual_cb, R)
     tao.setJacobianResidual(jacobian_cb, J, J)
@@ -575,7 +577,7 @@ def _solve(ev: Evaluator, start: Evaluation, progress: bool) -> _Solved:
     tao.solve(x)
     solved = _Solved(
         u=x.getArray(readonly=True).copy(),
-        reason=int(tao.getConvergedReason()),
+        reason=code_of(tao),
         tao_type=tao.getType(),
         iterations=tao.getIterationNumber(),
         stalled=stalled[0] if stalled else None,

@@ -30,7 +30,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, ClassVar
@@ -147,7 +147,7 @@ class FitSpec:
         """The residuals' unit: sigma, or 1 m when no sigma is given."""
         return self.sigma if self.sigma is not None else 1.0
 
-    def values(self, u: Sequence[float]) -> dict[str, float]:
+    def values(self, u: Iterable[float]) -> dict[str, float]:
         """Parameter name -> value at unit coordinates ``u``."""
         return {p.name: p.value(float(x)) for p, x in zip(self.parameters, u, strict=True)}
 

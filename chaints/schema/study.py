@@ -281,7 +281,7 @@ class Study:
         the least total so far (ties to the lowest slice). Deterministic, so
         every job-array task computes the same partition on its own.
         """
-        if not (isinstance(k, int) and isinstance(m, int) and 1 <= k <= m):
+        if not 1 <= k <= m:
             raise InputError(f"--slice: value {k}/{m} is not allowed: must be K/M with 1 <= K <= M")
         totals = [0.0] * m
         mine = []
