@@ -51,12 +51,10 @@ python_use_unqualified_type_names = True
 autodoc_default_options = {"members": True, "show-inheritance": False}
 
 # every reference to a chaints name must resolve; references to other packages' names
-# cannot be checked offline (no intersphinx here) and are left as text
+# cannot be checked offline (no intersphinx here) and are left as text; so are private
+# names (a validator inside a field's Annotated type), which are not documented
 nitpicky = True
-nitpick_ignore_regex = [(r"py:.*", r"(?!chaints\b).*")]
-# broken references in docstrings that other branches of issue 20 are rewriting
-# (chaints/schema/study.py): remove each entry once its fix has landed
-nitpick_ignore = [("py:class", "chaints.schema.case.InputError")]
+nitpick_ignore_regex = [(r"py:.*", r"(?!chaints\b).*"), (r"py:.*", r"chaints\..*\._\w+")]
 
 html_theme = "alabaster"
 html_title = f"chaints {__version__}"

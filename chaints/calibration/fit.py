@@ -114,7 +114,7 @@ class FitResult:
     correlation
         Name -> name -> correlation coefficient.
     cost
-        1/2 |r|^2 at the solution.
+        1/2 ``|r|^2`` at the solution.
     chi2_reduced
         The reduced chi-square of the residuals at the solution.
     evaluations
