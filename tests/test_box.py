@@ -130,6 +130,7 @@ def test_the_summary_follows_the_opening_with_the_length():
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_run_warns_on_stderr_and_still_runs(tmp_path):
     case = tmp_path / "case.yaml"
     case.write_text(yaml.safe_dump({**SMALL, "eps": 1e-5}))  # n = 1: eps does not matter
@@ -145,6 +146,7 @@ def test_run_warns_on_stderr_and_still_runs(tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_sweep_prints_one_summary_line_per_key_before_it_runs(tmp_path):
     study = write_study(
         tmp_path,

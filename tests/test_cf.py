@@ -14,6 +14,7 @@ import synthetic
 from _sweeputil import assert_cf_clean
 
 
+@pytest.mark.slow
 def test_product_dataset_with_failed_and_missing_cases_is_cf(tmp_path):
     _, nc = synthetic.sweep(
         tmp_path / "p",
@@ -25,6 +26,7 @@ def test_product_dataset_with_failed_and_missing_cases_is_cf(tmp_path):
     assert_cf_clean(nc, tmp_path)
 
 
+@pytest.mark.slow
 def test_zip_dataset_with_a_dependent_parameter_is_cf(tmp_path):
     _, nc = synthetic.sweep(
         tmp_path / "z", {"opening": [0.045, 0.087], "k_c": [5e5, 9e5]}, combine="zip", name="z"
@@ -39,6 +41,7 @@ def two_studies(tmp_path, n_b=(0.5, 1.0)):
     return a, b
 
 
+@pytest.mark.slow
 def test_two_studies_combine_by_coords(tmp_path):
     """The call of the README's analysis section."""
     (sa, a), (sb, b) = two_studies(tmp_path)
@@ -58,6 +61,7 @@ def test_two_studies_combine_by_coords(tmp_path):
     assert ds.attrs["Conventions"] == "CF-1.10, ACDD-1.3" and "study" not in ds.attrs
 
 
+@pytest.mark.slow
 def test_combine_fills_a_grid_the_studies_cover_in_part(tmp_path):
     _, (_, b) = two_studies(tmp_path, n_b=(0.5, 0.75, 1.0))
     a = tmp_path / "a" / "a.nc"

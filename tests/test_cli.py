@@ -5,6 +5,8 @@ import subprocess
 
 import pytest
 
+from chaints.cli import main
+
 SMALL = "n_elements: 20\nt_end: 0.6\nstop_after_fall: 0.005\nfps: 500\n"
 
 BAD = [
@@ -42,20 +44,32 @@ def run(exe, *args, **kw):
 
 
 @pytest.mark.parametrize("name,text,message", BAD, ids=[b[0] for b in BAD])
-def test_bad_case_file(tmp_path, chaints_exe, name, text, message):
+def test_bad_case_file(tmp_path, capsys, name, text, message):
+    # in process: the message and the status main() returns; the real process is below
     case = tmp_path / "bad.yaml"
     case.write_text(text)
-    r = run(chaints_exe, "run", case)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert main(["run", str(case)]) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and out == ""
     assert message in lines[0] and str(case) in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]  # nothing written
 
 
-def test_missing_file(tmp_path, chaints_exe):
-    r = run(chaints_exe, "run", tmp_path / "nope.yaml")
-    assert r.returncode == 2
-    assert r.stderr.strip() == f"chaints: error: {tmp_path / 'nope.yaml'}: no such file"
+def test_bad_case_file_exits_2_with_one_line(tmp_path, chaints_exe):
+    """The command itself: exit status 2 and one line on stderr (the table above in process)."""
+    case = tmp_path / "bad.yaml"
+    case.write_text(BAD[0][1])
+    r = run(chaints_exe, "run", case)
+    assert r.returncode == 2 and r.stdout == "", r.stderr
+    (line,) = r.stderr.splitlines()
+    assert line.startswith("chaints: error: ") and str(case) in line and BAD[0][2] in line, line
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"chaints: error: {tmp_path / 'nope.yaml'}: no such file"
 
 
 def test_floats_without_a_dot_are_floats(tmp_path):
@@ -68,6 +82,7 @@ def test_floats_without_a_dot_are_floats(tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_json_metrics_and_petsc_options(tmp_path, chaints_exe):
     case = tmp_path / "small.yaml"
     case.write_text(SMALL)
@@ -86,6 +101,7 @@ def test_json_metrics_and_petsc_options(tmp_path, chaints_exe):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_summary_output(tmp_path, chaints_exe):
     case = tmp_path / "small.yaml"
     case.write_text(SMALL)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
+from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import xarray as xr
@@ -74,6 +76,7 @@ def product(tmp_path):
     return s
 
 
+@pytest.mark.slow
 def test_product_layout(product):
     s = product
     written = {}
@@ -204,6 +207,7 @@ def test_stale_and_foreign_files_are_not_taken(product):
     assert st[0] == "ok" and st[1] == "missing" and st[2] == "missing"
 
 
+@pytest.mark.slow
 def test_merge_uses_the_study_stored_in_the_case_files(product):
     s = product
     for sc in s.cases:
@@ -218,6 +222,7 @@ def test_merge_uses_the_study_stored_in_the_case_files(product):
     assert ds.attrs["study"] == s.text and ds.attrs["history"] == "merge"
 
 
+@pytest.mark.slow
 def test_merge_adopts_the_flat_layout_of_0_1_0(product):
     s = product
     for sc in s.cases:
@@ -247,7 +252,10 @@ def ledger_case(study, sc, writer, n_frames=4, shift=0.0):
     return metrics
 
 
-def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
+@pytest.mark.slow
+def test_dataset_from_the_ledger_opens_each_case_file_only_for_its_checksums(product, monkeypatch):
+    """Metrics and series come from the ledger: no reader of a case file runs, and each file
+    is opened once, by the damage check (casefile.damage), which the ledger does not replace."""
     s = product
     w = LedgerWriter(s.output / "records", VERSIONS)
     want = {sc.index: ledger_case(s, sc, w, shift=0.25) for sc in s.cases}
@@ -255,7 +263,18 @@ def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
     w.flush()
     for name in ("read_summary", "read_arrays", "complete_summary"):
         monkeypatch.setattr(casefile, name, lambda *a, **k: pytest.fail("a case file was read"))
+    opened, checked, damage = [], [], casefile.damage
+
+    class File(h5py.File):  # every HDF5 open, the case files' among them
+        def __init__(self, name, *args, **kw):
+            opened.append(Path(name))
+            super().__init__(name, *args, **kw)
+
+    monkeypatch.setattr(h5py, "File", File)
+    monkeypatch.setattr(casefile, "damage", lambda p: checked.append(Path(p)) or damage(p))
     ds = xr.open_dataset(build(s, history="h"))
+    files = sorted(case_path(s, sc) for sc in s.cases)
+    assert sorted(checked) == files and sorted(p for p in opened if p in files) == files
     for sc in s.cases:
         at = dict(n=sc.coords["n"], opening=sc.coords["opening"])
         assert ds.fall_ratio.sel(**at).item() == want[sc.index]["fall_ratio"]  # the ledger's
@@ -267,6 +286,7 @@ def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
     assert (ds.status.values == "ok").all()
 
 
+@pytest.mark.slow
 def test_a_replaced_case_file_outvotes_its_ledger_record(product):
     s = product
     w = LedgerWriter(s.output / "records", VERSIONS)
@@ -331,6 +351,7 @@ def test_the_grid_is_the_studys_whatever_ran(product):
 
 
 @pytest.mark.parametrize("engine", ["h5netcdf", "netcdf4"])
+@pytest.mark.slow
 def test_both_engines_read_named_dimensions(product, engine):
     s = product
     for sc in s.cases:

@@ -220,6 +220,7 @@ def fill_to(path: Path, free: int) -> None:
         fh.write(b"\1" * max(left, 0))
 
 
+@pytest.mark.slow
 def test_a_full_disk(tmp_path, study, capfd):
     with tmpfs(tmp_path / "full", "256k", fill=lambda p: fill_to(p, 16 * 1024)) as full:
         free = shutil.disk_usage(full).free

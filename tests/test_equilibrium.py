@@ -106,6 +106,7 @@ PSEUDO_STOPPED_SHORT = [
 ]
 
 
+@pytest.mark.slow
 def test_coarse_chain_rest_shape_over_the_openings_that_were_lost():
     """NE = 8 at openings 0.08-0.22 m (every mm, and the ten that failed)."""
     methods = set()
@@ -201,6 +202,7 @@ CLOSED_PLAY = [
 
 
 @pytest.mark.parametrize("values", CLOSED_PLAY, ids=["NE152", "cc0.1", "kc1e3", "narrow"])
+@pytest.mark.slow
 def test_closed_play_finds_the_compressed_u(values):
     case = Case(**values)
     X, info = solve_equilibrium(case)

@@ -61,6 +61,7 @@ def test_the_synthetic_films_are_what_their_headers_say(name):
     np.testing.assert_allclose(film.x, again.x, rtol=0, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_viscous_film_recovers_c_d_c_c_and_the_release_time(one_rank):
     out, summary = one_rank
     assert summary["status"].startswith("CONVERGED_") and summary["converged"], summary
@@ -77,6 +78,7 @@ def test_viscous_film_recovers_c_d_c_c_and_the_release_time(one_rank):
     assert best["params"]["c_c"] == summary["parameters"]["c_c"]
 
 
+@pytest.mark.slow
 def test_report_holds_every_run_and_is_cf(one_rank, tmp_path):
     out, summary = one_rank
     ds = xr.open_dataset(out / "fit.nc")
@@ -105,6 +107,8 @@ def test_report_holds_every_run_and_is_cf(one_rank, tmp_path):
     assert_cf_clean(out / "fit.nc", tmp_path)
 
 
+@pytest.mark.mpi
+@pytest.mark.slow
 def test_two_ranks_give_the_same_fit(one_rank, mpiexec_exe, tmp_path):
     out1, s1 = one_rank
     r = cli("fit", STUDIES / "fit_synthetic.yaml", "-o", tmp_path, "--json", ranks=2)
@@ -119,6 +123,7 @@ def test_two_ranks_give_the_same_fit(one_rank, mpiexec_exe, tmp_path):
     a.close(), b.close()
 
 
+@pytest.mark.slow
 def test_film_with_n_below_one_recovers_c_d_n_and_the_release_time(tmp_path):
     res = run_fit(STUDIES / "fit_synthetic_n05.yaml", output=tmp_path, progress=False)
     assert res.converged, res
@@ -137,6 +142,7 @@ def test_a_failed_run_costs_the_failed_miss_and_keeps_its_reason():
     assert ev.cost == pytest.approx(0.5 * m * (FAILED_MISS / 1.58e-3) ** 2)
 
 
+@pytest.mark.slow
 def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
     """Half of this box is no valid chain (gap >= length / NE): those runs fail, with their
     reason in the report, and the fit still ends at a valid optimum."""
@@ -169,6 +175,7 @@ def test_a_fit_goes_on_past_invalid_and_failed_runs(tmp_path):
     ds.close()
 
 
+@pytest.mark.slow
 def test_tao_type_from_the_command_line(tmp_path):
     """-tao_type brgn: forward differences for its Jacobian (their runs on other ranks)."""
     r = cli("fit", STUDIES / "fit_synthetic.yaml", "-o", tmp_path, "--json", "-tao_type", "brgn")
@@ -180,6 +187,7 @@ def test_tao_type_from_the_command_line(tmp_path):
     assert (stages == "derivative").sum() >= 3
 
 
+@pytest.mark.slow
 def test_bad_fit_file_exits_2_with_one_line_naming_the_key(tmp_path):
     data = yaml.safe_load((STUDIES / "fit_synthetic.yaml").read_text())
     data["track"] = str(STUDIES / data["track"])

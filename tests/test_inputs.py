@@ -393,6 +393,7 @@ def test_valid_options_pass(command_line, case_kw, args):
     ],
     ids=["binary", "deep", "latin1"],
 )
+@pytest.mark.slow
 def test_sweep_on_two_ranks_refuses_a_bad_file_with_one_line(tmp_path, content, line):
     from _sweeputil import chaints
 

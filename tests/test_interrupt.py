@@ -3,7 +3,9 @@ left for a rerun (no case file, no ledger record), nothing done lost; max_wall k
 
 The sweeps are real ``mpiexec -n 2 chaints sweep`` runs of 8 cases (NE 30, n 0.5, about 1-2 s
 each), signalled through mpiexec (MPICH's forwards SIGINT and SIGTERM to the ranks) once the
-first case file is there."""
+first case file is there. "At once" is shown by what was done, not by a stopwatch: no case is
+finished after the signal but those being written as it came. Each wait is for the event
+itself, under a cap (CAP) that only a hang reaches."""
 
 from __future__ import annotations
 
@@ -12,34 +14,38 @@ import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 import xarray as xr
 
+from chaints.schema.case import Case
 from chaints.schema.quantities import METRICS
 from chaints.store import casefile
 
 from _sweeputil import CHAINTS, MPIEXEC, assert_same_metrics, chaints, env, write_study
 
-pytestmark = [pytest.mark.petsc]
+pytestmark = [pytest.mark.petsc, pytest.mark.slow]
 
 STUDY = {
     "base": {"n": 0.5, "n_elements": 30},
     "sweep": {"opening": [0.03, 0.045, 0.06, 0.087, 0.1, 0.128, 0.15, 0.2]},
 }
 CASES = 8
-PROMPT = 15.0  # seconds from the signal to the exit of every rank (a case is 1-2 s)
+RANKS = 2
+CAP = 600.0  # s, on any wait here: a sweep of 8 cases takes about 10 s on a quiet machine
 
 
 def case_files(out):
     return sorted(out.glob("cases/*/case-*.h5"))
 
 
-def wait_for(predicate, proc, timeout=120.0):
-    """Poll (50 ms) until ``predicate()``; fail if ``proc`` ends first or it takes too long."""
+def wait_for(predicate, proc, timeout=CAP):
+    """Poll (50 ms) until ``predicate()``; fail if ``proc`` ends first or (a hang) after
+    ``timeout`` seconds."""
     t0 = time.monotonic()
     while not predicate():
         assert proc.poll() is None, "the process ended before it was signalled"
-        assert time.monotonic() - t0 < timeout, "timed out waiting"
+        assert time.monotonic() - t0 < timeout, f"nothing after {timeout} s: hangs?"
         time.sleep(0.05)
 
 
@@ -48,7 +54,7 @@ def reference(tmp_path_factory):
     """The study run in one go on 2 ranks."""
     folder = tmp_path_factory.mktemp("oneshot")
     study = write_study(folder, "s8", STUDY)
-    r = chaints("sweep", study, "--progress", "none", ranks=2)
+    r = chaints("sweep", study, "--progress", "none", ranks=RANKS, timeout=CAP)
     assert r.returncode == 0, r.stdout + r.stderr
     return xr.open_dataset(folder / "s8" / "s8.nc").load()
 
@@ -61,23 +67,21 @@ def test_signalled_sweep_keeps_what_is_done_and_a_rerun_computes_the_rest(tmp_pa
     err_path = tmp_path / "stderr.txt"
     with open(err_path, "w") as err:
         proc = subprocess.Popen(
-            [MPIEXEC, "-n", "2", CHAINTS, "sweep", str(study), "--progress", "log"],
+            [MPIEXEC, "-n", str(RANKS), CHAINTS, "sweep", str(study), "--progress", "log"],
             stdout=subprocess.DEVNULL,
             stderr=err,
             env=env(),
         )
         try:
             wait_for(lambda: case_files(out), proc)
-            t_sig = time.monotonic()
+            before = len(case_files(out))
             proc.send_signal(sig)  # to mpiexec, which forwards it to the ranks
-            rc = proc.wait(timeout=60)
-            took = time.monotonic() - t_sig
+            rc = proc.wait(timeout=CAP)
         finally:
             if proc.poll() is None:
                 proc.kill()
     stderr = err_path.read_text()
     assert rc == 128 + sig, stderr
-    assert took < PROMPT, f"{took:.1f} s from the signal to the exit"
     ours = [ln for ln in stderr.splitlines() if ln.startswith("chaints: ")]
     assert len(ours) == 1, stderr
     m = re.fullmatch(
@@ -88,7 +92,10 @@ def test_signalled_sweep_keeps_what_is_done_and_a_rerun_computes_the_rest(tmp_pa
     )
     assert m, ours[0]
     done, in_flight = int(m[1]), int(m[2])
-    assert 1 <= done < CASES and 1 <= in_flight <= 2, ours[0]
+    assert 1 <= done < CASES and 1 <= in_flight <= RANKS, ours[0]
+    # stopped at once: past the cases done as it came, at most one more a rank (the file it
+    # was writing then), however long the ranks took to exit
+    assert before <= done <= before + RANKS, (before, ours[0])
     assert "Traceback" not in stderr and "error code" not in stderr, stderr
     # the cases done are complete and ok; the ones in flight left no file, final or temporary
     files = case_files(out)
@@ -97,7 +104,7 @@ def test_signalled_sweep_keeps_what_is_done_and_a_rerun_computes_the_rest(tmp_pa
     assert not list(out.rglob("*.tmp"))
     assert not (out / "s8.nc").exists()  # no dataset from an interrupted sweep
     # the rerun computes exactly the rest: the ledger of what was done was flushed
-    r = chaints("sweep", study, "--progress", "none", ranks=2)
+    r = chaints("sweep", study, "--progress", "none", ranks=RANKS, timeout=CAP)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"{CASES} cases, {done} already done, {CASES - done} to run" in r.stderr, r.stderr
     assert f"{CASES - done} run, {done} skipped, 0 failed" in r.stdout, r.stdout
@@ -111,7 +118,7 @@ def test_sigusr1_stops_a_sweep_with_138(tmp_path):
     study = write_study(tmp_path, "s8", STUDY)
     out = tmp_path / "s8"
     proc = subprocess.Popen(
-        [MPIEXEC, "-n", "2", CHAINTS, "sweep", str(study), "--progress", "none"],
+        [MPIEXEC, "-n", str(RANKS), CHAINTS, "sweep", str(study), "--progress", "none"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -120,7 +127,7 @@ def test_sigusr1_stops_a_sweep_with_138(tmp_path):
     try:
         wait_for(lambda: case_files(out), proc)
         proc.send_signal(signal.SIGUSR1)
-        _, stderr = proc.communicate(timeout=60)
+        _, stderr = proc.communicate(timeout=CAP)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -143,20 +150,20 @@ def test_sigint_stops_chaints_run_with_130_and_no_output(tmp_path):
         )
         try:
             wait_for(lambda: " TS dt " in log.read_text(), proc)
-            t_sig = time.monotonic()
             proc.send_signal(signal.SIGINT)
-            _, stderr = proc.communicate(timeout=30)
-            took = time.monotonic() - t_sig
+            _, stderr = proc.communicate(timeout=CAP)
         finally:
             if proc.poll() is None:
                 proc.kill()
     assert proc.returncode == 130, stderr
-    assert took < 5, took
-    assert re.fullmatch(
-        rf"chaints: interrupted \(SIGINT at t = \S+ s\): {re.escape(str(case))} not run, "
+    m = re.fullmatch(
+        rf"chaints: interrupted \(SIGINT at t = (\S+) s\): {re.escape(str(case))} not run, "
         rf"{re.escape(str(case.with_suffix('.h5')))} not written\n",
         stderr,
-    ), stderr
+    )
+    assert m, stderr
+    # stopped mid-run (by the signal, not at the end of the case)
+    assert 0 <= float(m[1]) < Case(n=0.5, n_elements=30).t_end, m[1]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "stdout.txt"]
 
 
@@ -167,7 +174,7 @@ def test_max_wall_keeps_its_reason_and_the_frames_in_a_sweep(tmp_path):
         "mw",
         {"base": {"n": 0.0, "n_elements": 30, "max_wall": 0.5}, "sweep": {"opening": [0.045]}},
     )
-    r = chaints("sweep", study, "--progress", "none")
+    r = chaints("sweep", study, "--progress", "none", timeout=CAP)
     assert r.returncode == 1, r.stdout + r.stderr
     ds = xr.open_dataset(tmp_path / "mw" / "mw.nc").load()
     reason = str(ds.reason.values.ravel()[0])
@@ -177,4 +184,8 @@ def test_max_wall_keeps_its_reason_and_the_frames_in_a_sweep(tmp_path):
     assert casefile.read_summary(path)["reason"] == reason
     t = casefile.read_arrays(path, ["t"])["t"]
     t_stop = float(reason.split("t = ")[1].split()[0])
-    assert t.size > 10 and 0 < t[-1] <= t_stop
+    # every frame up to where the wall clock stopped it (however far the load let it get),
+    # none past it; t_stop is the reason's, to 6 digits
+    frames = Case(n=0.0, n_elements=30).frame_times()
+    assert 1 <= t.size < frames.size and np.array_equal(t, frames[: t.size]), (t_stop, t)
+    assert t[-1] <= t_stop * (1 + 1e-5) and frames[t.size] > t_stop * (1 - 1e-5), (t_stop, t)

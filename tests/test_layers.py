@@ -13,6 +13,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -52,6 +54,7 @@ def petsc_free_modules() -> list[str]:
     return sorted(out)
 
 
+@pytest.mark.slow
 def test_the_layers_without_petsc_load_neither_petsc4py_nor_mpi4py():
     modules = petsc_free_modules()
     assert "chaints.plot.maps" in modules and "chaints.store.dataset" in modules

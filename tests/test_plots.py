@@ -231,6 +231,7 @@ def paper_ne(tmp_path_factory):
 # ------------------------------------------------------------------ sequence
 
 
+@pytest.mark.slow
 def test_sequence_panels_are_the_chain_at_the_nearest_frames(one, saved, tmp_path):
     path, m = one
     t, fps = m.time, 200.0
@@ -317,6 +318,7 @@ def test_kinematics_one_case(one):
     )
 
 
+@pytest.mark.slow
 def test_kinematics_several_cases_through_the_command(several, saved, tmp_path):
     paths = [p for p, _ in several]
     assert (
@@ -814,6 +816,7 @@ def test_map_heatmap_is_the_metric_grid(grid):
     assert ax.get_title() == "fall ratio $t_{fall}/t_{ff}$ — synth.nc"
 
 
+@pytest.mark.slow
 def test_map_lines_selection_and_zip_through_the_command(grid, saved, tmp_path):
     study, nc = grid
 
@@ -890,6 +893,7 @@ def test_convergence_to_the_continuum(ideal_ne):
     assert ae.get_ylabel() == "|fall_ratio − reference| [–]"
 
 
+@pytest.mark.slow
 def test_convergence_to_a_reference_and_to_the_finest_ne(paper_ne, saved, tmp_path):
     study, nc = paper_ne
     ne = np.array([10, 20, 40])
@@ -936,6 +940,7 @@ def _poster_is_frame(fig, m: synthetic.Motion, i: int, label: str) -> None:
     assert title.get_text() == f"{label}\nt = {t[i] * 1e3:6.1f} ms"
 
 
+@pytest.mark.slow
 def test_animate_frames_and_poster(tmp_path, saved):
     path = tmp_path / "small.h5"
     m = synthetic.case_file(path, fps=50.0)  # 28 frames, every 20 ms
@@ -1085,6 +1090,7 @@ def test_wrong_input_type(capsys, one, grid, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_exit_status_from_the_command(tmp_path):
     """The installed command really exits 2 with one line on stderr."""
     cmd = [sys.executable, "-m", "chaints.cli", "plot", "map", str(tmp_path / "x.nc")]
@@ -1167,6 +1173,7 @@ def _read(path: Path) -> tuple[dict, dict]:
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_sequence_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     assert _plot("sequence", f, "--times-ms", "0,100,300,450", "-o", tmp_path / "seq.png") == 0
@@ -1178,6 +1185,7 @@ def test_sequence_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_kinematics_end_to_end(smoke, saved, tmp_path):
     files = list(smoke[1].values())
     assert (
@@ -1194,6 +1202,7 @@ def test_kinematics_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_freefall_end_to_end(smoke, saved, tmp_path):
     nc = smoke[0]
     assert _plot("freefall", nc, "-o", tmp_path / "ff.png") == 0
@@ -1206,6 +1215,7 @@ def test_freefall_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_support_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     assert _plot("support", f, "-o", tmp_path / "s.png") == 0
@@ -1216,6 +1226,7 @@ def test_support_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_energy_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(0.5, 0.045)]
     assert _plot("energy", f, "-o", tmp_path / "e.png") == 0
@@ -1226,6 +1237,7 @@ def test_energy_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_phases_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     assert _plot("phases", f, "-o", tmp_path / "p.png") == 0
@@ -1236,6 +1248,7 @@ def test_phases_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_wave_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     assert _plot("wave", f, "-o", tmp_path / "w.png") == 0
@@ -1245,6 +1258,7 @@ def test_wave_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_map_end_to_end(smoke, saved, tmp_path):
     nc = smoke[0]
     assert _plot("map", nc, "--x", "opening", "--y", "n", "-o", tmp_path / "m.png") == 0
@@ -1257,6 +1271,7 @@ def test_map_end_to_end(smoke, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_convergence_end_to_end(ne_dataset, saved, tmp_path):
     assert _plot("convergence", ne_dataset, "-o", tmp_path / "c.png") == 0
     with xr.open_dataset(ne_dataset) as ds:
@@ -1265,6 +1280,7 @@ def test_convergence_end_to_end(ne_dataset, saved, tmp_path):
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_animate_end_to_end(smoke, saved, tmp_path):
     f = smoke[1][(1.0, 0.045)]
     out = tmp_path / "a.gif"
@@ -1351,6 +1367,7 @@ def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3)
         return ds.load()
 
 
+@pytest.mark.slow
 def test_fit_figure_through_the_command_from_the_folder(tmp_path, saved, capsys):
     folder = tmp_path / "fit_out"
     ds = fit_report(folder)

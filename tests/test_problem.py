@@ -82,6 +82,7 @@ def test_without_dissipation_energy_is_conserved(conservative):
     assert res.metrics["fall_ratio"] < 0.87  # faster than free fall, near 0.847
 
 
+@pytest.mark.slow
 def test_without_dissipation_energy_error_follows_the_tolerance():
     """At rtol 1e-6 the BDF resolves the axial vibrations: the ledger closes to 1e-6."""
     res = run_case(
@@ -219,6 +220,7 @@ def test_tight_runs_complete_for_every_law(opening):
         assert run.metrics["t_fall"] == pytest.approx(tight.metrics["t_fall"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_tight_coulomb_run_through_the_lock_completes():
     """The case that ended DIVERGED_STEP_REJECTED (last SNES DIVERGED_FUNCTION_NANORINF) at
     t = 0.478795 s at -ts_rtol 1e-9 -ts_atol 1e-11: its tip element bounces off the lock
@@ -350,7 +352,11 @@ def test_max_wall_keeps_its_reason_and_the_frames(tmp_path):
     t_stop = float(res.reason.split("t = ")[1].split()[0])
     assert 0 < t_stop < 0.6 and res.solver["t_reached"] == pytest.approx(t_stop, rel=1e-5)
     t = casefile.read_arrays(tmp_path / "w.h5", ["t"])["t"]
-    assert t.size > 10 and t[-1] <= res.solver["t_reached"]
+    # every frame up to where the wall clock stopped it, however far the machine's load let
+    # it get, and none past it
+    frames = Case(n_elements=40, n=0.0, t_end=0.6).frame_times()
+    assert 1 <= t.size < frames.size and np.array_equal(t, frames[: t.size])
+    assert t[-1] <= res.solver["t_reached"] < frames[t.size]
     assert casefile.read_summary(tmp_path / "w.h5")["reason"] == res.reason
 
 
@@ -418,6 +424,7 @@ def t2_phases(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_t2_phase_times_do_not_depend_on_t_end_once_reached(t2_phases):
     long, short = t2_phases[1.0], t2_phases[0.9]
     assert long["t_rebound_apex"] < 0.9
@@ -425,6 +432,7 @@ def test_t2_phase_times_do_not_depend_on_t_end_once_reached(t2_phases):
         assert short[k] == pytest.approx(long[k], rel=1e-9, abs=1e-12), k
 
 
+@pytest.mark.slow
 def test_t2_phases_and_phenomena(t2_phases):
     """The measured values of docs/model.md, "Measured metrics of T2, T4 and T5"."""
     m = t2_phases[1.0]

@@ -12,6 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_python_api_example_runs(tmp_path):
     readme = (ROOT / "README.md").read_text()
     section = readme[readme.index("### From Python") :]

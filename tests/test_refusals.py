@@ -21,6 +21,7 @@ from chaints.schema.study import load_study
 from _sweeputil import CHAINTS, MPIEXEC, TINY_BASE, chaints, env, write_study
 
 pytestmark = pytest.mark.petsc
+RANKS = [None, pytest.param(2, marks=pytest.mark.mpi)]  # 2: under mpiexec
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -35,7 +36,8 @@ def tiny(tmp_path):
     return write_study(tmp_path, "tiny", {"base": TINY_BASE, "sweep": {"opening": [0.045, 0.087]}})
 
 
-@pytest.mark.parametrize("ranks", [None, 2])
+@pytest.mark.parametrize("ranks", RANKS)
+@pytest.mark.slow
 def test_unknown_petsc_option_on_the_command_line_stops_a_sweep_before_any_case(tiny, ranks):
     r = chaints("sweep", tiny, "-ts_typo", "3", ranks=ranks, timeout=120)
     assert r.returncode == 2
@@ -46,6 +48,8 @@ def test_unknown_petsc_option_on_the_command_line_stops_a_sweep_before_any_case(
     assert not (tiny.parent / "tiny" / "cases").exists()
 
 
+@pytest.mark.mpi
+@pytest.mark.slow
 def test_bad_adapt_type_in_the_base_petsc_mapping_names_it(tmp_path):
     study = write_study(
         tmp_path,
@@ -62,6 +66,7 @@ def test_bad_adapt_type_in_the_base_petsc_mapping_names_it(tmp_path):
     assert "value 'bogus' is not allowed" in line
 
 
+@pytest.mark.slow
 def test_run_refuses_a_bad_ts_type_and_an_impossible_output(tmp_path):
     case = tmp_path / "c.yaml"
     case.write_text(yaml.safe_dump({**TINY_BASE, "ts_type": "nonsense"}))
@@ -73,7 +78,8 @@ def test_run_refuses_a_bad_ts_type_and_an_impossible_output(tmp_path):
     assert r.returncode == 2 and "more than the file system allows (255)" in one_line(r)
 
 
-@pytest.mark.parametrize("ranks", [None, 2])
+@pytest.mark.parametrize("ranks", RANKS)
+@pytest.mark.slow
 def test_a_read_only_output_folder_is_refused_before_any_case(tmp_path, ranks):
     ro = tmp_path / "ro"
     with tmpfs(ro, "1m", read_only=True):
@@ -90,6 +96,8 @@ def test_a_read_only_output_folder_is_refused_before_any_case(tmp_path, ranks):
     )
 
 
+@pytest.mark.mpi
+@pytest.mark.slow
 def test_too_little_room_is_refused_before_any_case(tmp_path):
     small = tmp_path / "small"
     with tmpfs(small, "64k"):
@@ -131,6 +139,8 @@ def test_a_write_refused_mid_sweep_is_one_line_and_keeps_what_was_written(tmp_pa
     assert (again.cases, again.ran, again.failed) == (2, 1, 0)
 
 
+@pytest.mark.mpi
+@pytest.mark.slow
 def test_fit_checks_its_output_and_options_first(tmp_path):
     data = yaml.safe_load((ROOT / "studies" / "fit_synthetic.yaml").read_text())
     data["track"] = str(ROOT / "studies" / data["track"])
@@ -145,6 +155,8 @@ def test_fit_checks_its_output_and_options_first(tmp_path):
     assert json.loads(r.stdout)["evaluations"] >= 5
 
 
+@pytest.mark.mpi
+@pytest.mark.slow
 def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
     """A real ENOSPC: the folder passes the up-front check, then the disk is filled once the
     first case file is there; every rank stops, exit 1, one line, nothing half-written, and
@@ -162,8 +174,9 @@ def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
         out = disk / "out"
         cmd = [MPIEXEC, "-n", "2", CHAINTS, "sweep", str(study), "-o", str(out), "--no-progress"]
         proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env())
-        deadline = time.time() + 120
-        while not list(out.glob("cases/*/*.h5")) and time.time() < deadline:
+        deadline = time.monotonic() + 600  # a cap only a hang reaches: the wait is for the file
+        while not list(out.glob("cases/*/*.h5")):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.poll()
             time.sleep(0.05)
         with open(disk / "zeros", "wb") as fh:  # fill it
             try:
@@ -171,7 +184,7 @@ def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
                     fh.write(b"\0" * 65536)
             except OSError:
                 pass
-        _, err = proc.communicate(timeout=120)
+        _, err = proc.communicate(timeout=600)
         assert proc.returncode == 1, err
         lines = [ln for ln in err.splitlines() if ln.startswith("chaints: ")]
         assert len(lines) == 1 and "Traceback" not in err, err
@@ -185,7 +198,8 @@ def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
         assert f"8 cases, {kept} already done, {8 - kept} to run" in r.stderr
 
 
-@pytest.mark.parametrize("ranks", [None, 2])
+@pytest.mark.parametrize("ranks", RANKS)
+@pytest.mark.slow
 def test_a_sweep_output_folder_the_file_system_cannot_name_is_refused(tiny, tmp_path, ranks):
     r = chaints("sweep", tiny, "-o", tmp_path / ("y" * 300), ranks=ranks, timeout=120)
     assert r.returncode == 2

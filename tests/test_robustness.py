@@ -46,6 +46,7 @@ def ranges(rescaled: bool) -> dict:
 @pytest.mark.mpi
 @pytest.mark.petsc
 @pytest.mark.parametrize("rescaled", [False, True], ids=["per-element", "reference_elements"])
+@pytest.mark.slow
 def test_every_case_of_a_small_box_sample_ends_ok(tmp_path, rescaled):
     # v_ref per element is v_ref NE_ref / NE: 0.4 m/s given is 1 to 6.7 m/s at NE 40 to 6
     base = {**BASE, **({"reference_elements": 100, "v_ref": 0.4} if rescaled else {})}

@@ -221,6 +221,7 @@ def test_bad_sample(tmp_path, name):
     assert expect in msg and "\n" not in msg and msg.startswith(str(p)), msg
 
 
+@pytest.mark.slow
 def test_bad_sample_cli_exit_2(tmp_path):
     p = write_study(tmp_path, "bad", BAD["sobol_not_power_of_2"][0])
     r = chaints("sweep", p)
@@ -326,12 +327,36 @@ def test_map_of_a_sample_draws_points(synthetic_sample):
         maps.map_figure(ds, source=nc, y_key="gap")
 
 
-def test_freefall_of_a_sample(synthetic_sample, tmp_path):
+@pytest.mark.slow
+def test_freefall_of_a_sample(synthetic_sample, tmp_path, monkeypatch):
+    """`chaints plot freefall` and `map` of a sample: a curve per case, the cases as points."""
+    from chaints.cli import main
+    from chaints.plot import style
+
     study, nc = synthetic_sample
-    r = chaints("plot", "freefall", nc, "-o", tmp_path / "f.png")
-    assert r.returncode == 0, r.stderr
-    r = chaints("plot", "map", nc, "--x", "opening", "--y", "n", "-o", tmp_path / "m.png")
-    assert r.returncode == 0, r.stderr
+    figures, save = [], style.save
+    monkeypatch.setattr(style, "save", lambda fig, out: figures.append(fig) or save(fig, out))
+    assert main(["plot", "freefall", str(nc), "-o", str(tmp_path / "f.png")]) == 0
+    args = ["--x", "opening", "--y", "n", "-o", str(tmp_path / "m.png")]
+    assert main(["plot", "map", str(nc), *args]) == 0
+    for name in ("f.png", "m.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    freefall, points = (fig.axes[0] for fig in figures)
+    curves = [ln for ln in freefall.lines if ln.get_label().startswith("case = ")]
+    assert [ln.get_label() for ln in curves] == [f"case = {i}" for i in range(12)]
+    for ln, sc in zip(curves, study.cases, strict=True):
+        m = synthetic.Motion(sc.case)  # the tip's y / L against t / t_ff; the missing one NaN
+        want = m.tip_y(m.time) / m.L if sc.index != 5 else np.full(m.time.size, np.nan)
+        np.testing.assert_allclose(ln.get_xdata(), m.time / m.t_ff, rtol=1e-12)
+        np.testing.assert_allclose(ln.get_ydata(), want, rtol=1e-9)
+    marks = [ln.get_xydata()[0] for ln in freefall.lines if ln.get_linestyle() == "None"]
+    want = [[synthetic.fall_ratio(sc.case), -1.0] for sc in study.cases if sc.index != 5]
+    np.testing.assert_allclose(marks, want, rtol=1e-12)  # t_fall at the lowest point
+    ok = [sc for sc in study.cases if sc.index not in (3, 5)]
+    dots, crosses = points.collections
+    assert dots.get_offsets().tolist() == [[sc.coords["opening"], sc.coords["n"]] for sc in ok]
+    np.testing.assert_allclose(dots.get_array(), [synthetic.fall_ratio(sc.case) for sc in ok])
+    assert len(crosses.get_offsets()) == 2  # the failed case and the missing one
 
 
 # ------------------------------------------------------------ a real sweep
@@ -339,6 +364,7 @@ def test_freefall_of_a_sample(synthetic_sample, tmp_path):
 
 @pytest.mark.mpi
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_sampled_sweep_under_mpi(tmp_path):
     data = {
         "title": "sampled",

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from chaints.cli import main
 from chaints.errors import InputError
 from chaints.schema.case import make_case
 from chaints.schema.study import (
@@ -201,22 +202,21 @@ def test_bad_study_in_process(tmp_path, name):
         "null_value",
     ],
 )
-def test_bad_study_cli_exit_2(tmp_path, name):
+def test_bad_study_cli_exit_2(tmp_path, capsys, name):
+    # in process (the command's own exit status and stderr: test_sample's bad sample)
     text, expect = BAD[name]
     p = write_study(tmp_path, name, text)
-    r = chaints("sweep", p)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("chaints: error:") and expect in lines[0], (
-        r.stderr
-    )
-    assert "Traceback" not in r.stderr
+    assert main(["sweep", str(p)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("chaints: error:") and expect in lines[0], err
+    assert "Traceback" not in err
     assert not (tmp_path / name).exists()  # nothing ran
 
 
 @pytest.mark.mpi
-@pytest.mark.mpi
 @pytest.mark.petsc
+@pytest.mark.slow
 def test_bad_study_under_mpi_one_message(tmp_path):
     p = write_study(tmp_path, "bad", BAD["value_out_of_range"][0])
     r = chaints("sweep", p, ranks=2)
@@ -224,10 +224,11 @@ def test_bad_study_under_mpi_one_message(tmp_path):
     assert r.stderr.count("chaints: error:") == 1 and "Traceback" not in r.stderr
 
 
-def test_bad_slice_exit_2(tmp_path):
+def test_bad_slice_exit_2(tmp_path, capsys):
     p = write_study(tmp_path, "ok", "sweep: {n: [1]}\n")
-    r = chaints("sweep", p, "--slice", "3/2")
-    assert r.returncode == 2 and "--slice" in r.stderr and "Traceback" not in r.stderr
+    assert main(["sweep", str(p), "--slice", "3/2"]) == 2
+    err = capsys.readouterr().err
+    assert "--slice" in err and "Traceback" not in err
 
 
 def test_shipped_studies_validate():

@@ -63,6 +63,7 @@ def tiny(tmp_path_factory):
     }
 
 
+@pytest.mark.slow
 def test_mpi_sweep_dataset(tiny):
     ds, r = tiny["ds"], tiny["run"]
     assert dict(ds.sizes) == {"opening": 2, "n_elements": 2, "t": 301}  # 0 to t_end at 500 fps
@@ -72,9 +73,7 @@ def test_mpi_sweep_dataset(tiny):
     assert ds.opening.attrs["long_name"] == PARAMETERS["opening"][1]
     assert (ds.status.values == "ok").all() and (ds.reason.values == "").all()
     for k, (units, long_name) in METRICS.items():
-        assert ds[k].attrs == {"units": units, "long_name": long_name} or (
-            ds[k].attrs["units"] == units and ds[k].attrs["long_name"] == long_name
-        )
+        assert ds[k].attrs == {"units": units, "long_name": long_name}, k
     for k in ("t_fall", "fall_ratio", "tension_max", "y_tip_min", "v_tip_max"):
         assert np.isfinite(ds[k].values).all(), k
     # the phases each case reached: the whip, a buckle; not the apex (stopped 0.02 s after the fall)
@@ -132,10 +131,12 @@ def test_frame_times_are_k_over_fps_bitwise(tiny):
         assert 200 < t.size < full.size and np.array_equal(t, full[: t.size])
 
 
+@pytest.mark.slow
 def test_dataset_passes_the_cf_checker(tiny, tmp_path):
     assert_cf_clean(tiny["out"] / "tiny.nc", tmp_path)
 
 
+@pytest.mark.slow
 def test_one_rank_equals_two_ranks_bitwise(tiny, tmp_path):
     r = chaints("sweep", tiny["study"], "-o", tmp_path / "n1")
     assert r.returncode == 0, r.stderr
@@ -144,6 +145,7 @@ def test_one_rank_equals_two_ranks_bitwise(tiny, tmp_path):
     assert (one.status.values == tiny["ds"].status.values).all()
 
 
+@pytest.mark.slow
 def test_equals_single_chaints_run(tiny, tmp_path):
     ds = tiny["ds"]
     for opening, ne in [(0.087, 24)]:
@@ -157,6 +159,7 @@ def test_equals_single_chaints_run(tiny, tmp_path):
             assert got[k] == want or (np.isnan(got[k]) and np.isnan(want)), k
 
 
+@pytest.mark.slow
 def test_rerun_skips_everything(tiny):
     before = mtimes(tiny["out"])
     r = chaints("sweep", tiny["study"], ranks=2)
@@ -167,6 +170,7 @@ def test_rerun_skips_everything(tiny):
     assert_same_metrics(ds, tiny["ds"], [*METRICS, *SERIES])
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes(tiny, tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen(
@@ -176,8 +180,9 @@ def test_killed_sweep_resumes(tiny, tmp_path):
         env=env(),
         start_new_session=True,
     )
-    deadline = time.time() + 120
-    while time.time() < deadline and len(case_files(out)) < 2 and proc.poll() is None:
+    deadline = time.monotonic() + 600  # a cap only a hang reaches: the wait is for the files
+    while len(case_files(out)) < 2 and proc.poll() is None:
+        assert time.monotonic() < deadline, "no 2 case files after 600 s: hangs?"
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -203,6 +208,7 @@ def test_killed_sweep_resumes(tiny, tmp_path):
     assert (ds.status.values == "ok").all()
 
 
+@pytest.mark.slow
 def test_restart_recomputes(tiny, tmp_path):
     out = tmp_path / "again"
     chaints("sweep", tiny["study"], "-o", out)
@@ -211,6 +217,7 @@ def test_restart_recomputes(tiny, tmp_path):
     assert_same_metrics(xr.open_dataset(out / "tiny.nc"), tiny["ds"], list(METRICS))
 
 
+@pytest.mark.slow
 def test_failed_case_is_recorded_and_others_finish(tmp_path):
     study = write_study(
         tmp_path,
@@ -237,6 +244,7 @@ def test_failed_case_is_recorded_and_others_finish(tmp_path):
     assert "3 already done, 0 to run" in r2.stderr and r2.returncode == 1
 
 
+@pytest.mark.slow
 def test_slices_merged_equal_the_whole_study(tiny, tmp_path):
     out = tmp_path / "sliced"
     procs = [
@@ -289,6 +297,7 @@ sys.exit(main(["sweep", sys.argv[1], "-o", sys.argv[2], "--no-progress"]))
 
 
 @pytest.mark.parametrize("bad_rank", [0, 1])
+@pytest.mark.slow
 def test_exception_on_a_rank_aborts_instead_of_hanging(tiny, tmp_path, bad_rank):
     import sys
 
@@ -334,6 +343,7 @@ print(f"rank {world.Get_rank()}: {res.cases} cases, {res.failed} failed, {res.da
 """
 
 
+@pytest.mark.slow
 def test_run_study_from_python_on_any_communicator(tiny, tmp_path):
     """chaints.run_study on sub-communicators of 2 ranks and of 1 rank (3 ranks in all):
     each group writes the same dataset as the CLI sweep."""
@@ -359,6 +369,7 @@ def test_run_study_from_python_on_any_communicator(tiny, tmp_path):
         assert ds.attrs["history"] == "api test"
 
 
+@pytest.mark.slow
 def test_cases_that_would_outlast_the_job_are_deferred(tmp_path):
     """With the job ending in 20 s, a case predicted at about 35 s is not started: no file,
     'deferred' in the table, exit status 3, and `chaints status` counts it as remaining."""
