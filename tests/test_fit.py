@@ -187,6 +187,7 @@ def test_tao_type_from_the_command_line(tmp_path):
     assert (stages == "derivative").sum() >= 3
 
 
+@pytest.mark.mpi
 @pytest.mark.slow
 def test_bad_fit_file_exits_2_with_one_line_naming_the_key(tmp_path):
     data = yaml.safe_load((STUDIES / "fit_synthetic.yaml").read_text())

@@ -137,6 +137,7 @@ def assert_each_once(out: dict, tasks: int) -> None:
 
 @pytest.mark.parametrize("ranks", [1, 2, 3, 8])
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_every_task_runs_once_and_every_result_arrives(tmp_path, ranks):
     # rank 0 computes too on up to ROOT_COMPUTES_MAX ranks: every rank takes a task
     out = result(launch(tmp_path, ranks, meet=range(ranks), tasks=40))
@@ -146,12 +147,14 @@ def test_every_task_runs_once_and_every_result_arrives(tmp_path, ranks):
 
 @pytest.mark.parametrize(("ranks", "tasks"), [(8, 3), (8, 0), (2, 0), (1, 0)])
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_more_ranks_than_tasks_and_no_tasks(tmp_path, ranks, tasks):
     out = result(launch(tmp_path, ranks, tasks=tasks, sleep=0.01))
     assert_each_once(out, tasks)
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_without_thread_multiple_rank_0_only_coordinates(tmp_path):
     out = result(launch(tmp_path, 3, meet={1, 2}, tasks=20, serialized=True))
     assert_each_once(out, 20)
@@ -159,6 +162,7 @@ def test_without_thread_multiple_rank_0_only_coordinates(tmp_path):
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_rank_0_computes_only_if_asked(tmp_path):
     out = result(launch(tmp_path / "no", 3, meet={1, 2}, tasks=20, root_computes=False))
     assert {r["rank"] for r in out["got"]} == {1, 2}
@@ -167,6 +171,7 @@ def test_rank_0_computes_only_if_asked(tmp_path):
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_tasks_are_handed_out_in_the_given_order(tmp_path):
     """Tasks 0, 1, 2, ... leave the coordinator in that order, each once, whoever takes them."""
     ranks, tasks = 4, 60
@@ -176,6 +181,7 @@ def test_tasks_are_handed_out_in_the_given_order(tmp_path):
 
 
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_a_loaded_coordinator_batches_and_ends_with_single_tasks(tmp_path):
     """A slow on_result keeps the coordinator busy: batches grow, all tasks go out once,
     each batch is consecutive tasks within the rule's bounds, the last ones single."""
@@ -207,6 +213,7 @@ def test_a_loaded_coordinator_batches_and_ends_with_single_tasks(tmp_path):
     ids=["worker", "rank-0-task", "on_result", "on_result-coordinating-only"],
 )
 @pytest.mark.mpi
+@pytest.mark.slow
 def test_an_exception_anywhere_aborts_every_rank(tmp_path, args, where):
     # a rank left waiting would hang the job: launch's cap (LAUNCH_CAP) fails the test then
     proc = launch(tmp_path, 4, tasks=200, sleep=0.01, **args)
