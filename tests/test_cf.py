@@ -41,7 +41,6 @@ def two_studies(tmp_path, n_b=(0.5, 1.0)):
     return a, b
 
 
-@pytest.mark.slow
 def test_two_studies_combine_by_coords(tmp_path):
     """The call of the README's analysis section."""
     (sa, a), (sb, b) = two_studies(tmp_path)
@@ -61,7 +60,6 @@ def test_two_studies_combine_by_coords(tmp_path):
     assert ds.attrs["Conventions"] == "CF-1.10, ACDD-1.3" and "study" not in ds.attrs
 
 
-@pytest.mark.slow
 def test_combine_fills_a_grid_the_studies_cover_in_part(tmp_path):
     _, (_, b) = two_studies(tmp_path, n_b=(0.5, 0.75, 1.0))
     a = tmp_path / "a" / "a.nc"

@@ -76,7 +76,6 @@ def product(tmp_path):
     return s
 
 
-@pytest.mark.slow
 def test_product_layout(product):
     s = product
     written = {}
@@ -207,7 +206,6 @@ def test_stale_and_foreign_files_are_not_taken(product):
     assert st[0] == "ok" and st[1] == "missing" and st[2] == "missing"
 
 
-@pytest.mark.slow
 def test_merge_uses_the_study_stored_in_the_case_files(product):
     s = product
     for sc in s.cases:
@@ -222,7 +220,6 @@ def test_merge_uses_the_study_stored_in_the_case_files(product):
     assert ds.attrs["study"] == s.text and ds.attrs["history"] == "merge"
 
 
-@pytest.mark.slow
 def test_merge_adopts_the_flat_layout_of_0_1_0(product):
     s = product
     for sc in s.cases:
@@ -252,7 +249,6 @@ def ledger_case(study, sc, writer, n_frames=4, shift=0.0):
     return metrics
 
 
-@pytest.mark.slow
 def test_dataset_from_the_ledger_opens_each_case_file_only_for_its_checksums(product, monkeypatch):
     """Metrics and series come from the ledger: no reader of a case file runs, and each file
     is opened once, by the damage check (casefile.damage), which the ledger does not replace."""
@@ -286,7 +282,6 @@ def test_dataset_from_the_ledger_opens_each_case_file_only_for_its_checksums(pro
     assert (ds.status.values == "ok").all()
 
 
-@pytest.mark.slow
 def test_a_replaced_case_file_outvotes_its_ledger_record(product):
     s = product
     w = LedgerWriter(s.output / "records", VERSIONS)
@@ -351,7 +346,6 @@ def test_the_grid_is_the_studys_whatever_ran(product):
 
 
 @pytest.mark.parametrize("engine", ["h5netcdf", "netcdf4"])
-@pytest.mark.slow
 def test_both_engines_read_named_dimensions(product, engine):
     s = product
     for sc in s.cases:

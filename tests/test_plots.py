@@ -231,7 +231,6 @@ def paper_ne(tmp_path_factory):
 # ------------------------------------------------------------------ sequence
 
 
-@pytest.mark.slow
 def test_sequence_panels_are_the_chain_at_the_nearest_frames(one, saved, tmp_path):
     path, m = one
     t, fps = m.time, 200.0
@@ -893,7 +892,6 @@ def test_convergence_to_the_continuum(ideal_ne):
     assert ae.get_ylabel() == "|fall_ratio − reference| [–]"
 
 
-@pytest.mark.slow
 def test_convergence_to_a_reference_and_to_the_finest_ne(paper_ne, saved, tmp_path):
     study, nc = paper_ne
     ne = np.array([10, 20, 40])
