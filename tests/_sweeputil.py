@@ -35,9 +35,15 @@ def env() -> dict:
     return e
 
 
+# s: the cap on one command, reached only by a hang: the longest (a fit with -tao_type brgn)
+# takes about a minute on a quiet machine and several on a loaded one; no test waits a fixed time
+CAP = 1800
+
+
 def chaints(
-    *args, ranks: int | None = None, timeout: float = 300, **kw
+    *args, ranks: int | None = None, timeout: float = CAP, **kw
 ) -> subprocess.CompletedProcess:
+    """``chaints ARGS`` (under ``mpiexec -n RANKS`` if given), its output captured."""
     cmd = [CHAINTS, *map(str, args)]
     if ranks is not None:
         cmd = [MPIEXEC, "-n", str(ranks), *cmd]

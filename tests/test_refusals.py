@@ -193,7 +193,7 @@ def test_a_disk_that_fills_during_a_sweep_stops_it_with_one_line(tmp_path):
         assert not list(disk.rglob("*.tmp"))
         kept = len(list(out.glob("cases/*/*.h5")))
         (disk / "zeros").unlink()
-        r = chaints("sweep", study, "-o", out, ranks=2, timeout=120)
+        r = chaints("sweep", study, "-o", out, ranks=2)  # the rest of the sweep: the default cap
         assert r.returncode == 0, r.stderr
         assert f"8 cases, {kept} already done, {8 - kept} to run" in r.stderr
 

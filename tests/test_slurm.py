@@ -114,6 +114,8 @@ def leave_the_cluster_idle():
     jobs are over and the node no longer completes them (an error of this test otherwise)."""
     JOBS.clear()
     yield
+    if not JOBS:  # nothing submitted (no cluster, say): nothing to wait for
+        return
     for jobid in JOBS:
         cancel(jobid)  # a no-op for a job that ended
     deadline = time.monotonic() + CAP
