@@ -27,7 +27,6 @@ from pathlib import Path
 import pytest
 
 BIN = Path(sys.executable).parent
-ROOT = Path(__file__).resolve().parents[1]
 HAVE_PETSC = importlib.util.find_spec("petsc4py") is not None
 
 #: test modules that import the PETSc layer (petsc4py, mpi4py) when they are imported
