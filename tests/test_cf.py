@@ -14,6 +14,7 @@ import synthetic
 from _sweeputil import assert_cf_clean
 
 
+@pytest.mark.slow
 def test_product_dataset_with_failed_and_missing_cases_is_cf(tmp_path):
     _, nc = synthetic.sweep(
         tmp_path / "p",
@@ -25,6 +26,7 @@ def test_product_dataset_with_failed_and_missing_cases_is_cf(tmp_path):
     assert_cf_clean(nc, tmp_path)
 
 
+@pytest.mark.slow
 def test_zip_dataset_with_a_dependent_parameter_is_cf(tmp_path):
     _, nc = synthetic.sweep(
         tmp_path / "z", {"opening": [0.045, 0.087], "k_c": [5e5, 9e5]}, combine="zip", name="z"
