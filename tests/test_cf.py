@@ -92,4 +92,7 @@ def test_open_case_named_dimensions(tmp_path, engine):
     tip = tree["tip"].dataset["position"]
     assert tip.dims == ("t", "component")
     np.testing.assert_array_equal(tree["t"].values, m.time)
-    assert tip.sel(t=0.3, component="y").item() == m.tip_y(0.3)
+    # bit for bit the value written (the motion's array over the frames: numpy < 2 may round
+    # a scalar evaluation at t = 0.3 otherwise)
+    (k,) = np.flatnonzero(m.time == 0.3)
+    assert tip.sel(t=0.3, component="y").item() == m.tip_y(m.time)[k]

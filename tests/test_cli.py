@@ -166,8 +166,8 @@ def test_sweep_without_petsc_checks_the_study_first(tmp_path):
     r = without_extras("sweep", bad, cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert r.stderr == (
-        f"chaints: error: {bad}: unknown key 'bogus'; allowed keys: title, base, sweep, sample, "
-        "combine, output, metadata, max_cases\n"
+        f"chaints: error: {bad}: key 'bogus': unknown key (value 1); allowed keys: title, base, "
+        "output, sweep, sample, combine, metadata, max_cases\n"
     )
     good = tmp_path / "good.yaml"
     good.write_text("base: {n_elements: 20}\nsweep: {opening: [0.045, 0.087]}\n")
@@ -191,8 +191,8 @@ def test_fit_and_run_without_petsc_check_their_input_first(tmp_path):
     r = without_extras("fit", bad, cwd=tmp_path)
     assert r.returncode == 2
     assert r.stderr == (
-        f"chaints: error: {bad}: fit.c_c: range {{'min': 0.003, 'max': 0.0001}} is not allowed: "
-        "needs min < max\n"
+        f"chaints: error: {bad}: key 'fit.c_c': value {{'min': 0.003, 'max': 0.0001}} is not "
+        "allowed: needs min < max\n"
     )
     r = without_extras(
         "fit", STUDIES / "fit_synthetic.yaml", "-o", tmp_path / "out", "--json", cwd=tmp_path

@@ -365,7 +365,10 @@ def test_kinematics_several_cases_through_the_command(several, saved, tmp_path):
 
 def _calkin_march_time(depth: float) -> float:
     """t / t_ff when the tip of the ideal chain is ``depth`` L below O: the integral of
-    dx / v with v^2 = g x (2L - x) / (L - x), x = u L."""
+    dx / v with v^2 = g x (2L - x) / (L - x), x = u L (0 at the start: scipy < 1.16's
+    weighted quad refuses an empty interval)."""
+    if depth == 0:
+        return 0.0
     return quad(lambda u: math.sqrt((1 - u) / (2 - u)), 0.0, depth, weight="alg", wvar=(-0.5, 0.0))[
         0
     ] / math.sqrt(2.0)

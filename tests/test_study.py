@@ -271,6 +271,12 @@ STORED = {
 }
 
 
+#: the definitions stored of the shipped studies whose values numpy or scipy computes (a
+#: sample's points, a log range's np.geomspace), as numpy 2.4.6 and scipy 1.17.1 made them:
+#: their last bits depend on those versions (docs/studies.md), what a folder stored does not
+DRAWN = json.loads((Path(__file__).parent / "data" / "drawn_definitions.json").read_text())
+
+
 def test_shipped_studies_store_what_they_stored_before():
     studies = [
         p
@@ -278,8 +284,12 @@ def test_shipped_studies_store_what_they_stored_before():
         if {"sweep", "sample"} & set(yaml.safe_load(p.read_text()))
     ]
     assert sorted(p.stem for p in studies) == sorted(STORED)
+    drawn = [p.stem for p in studies if "sample:" in p.read_text() or "log: true" in p.read_text()]
+    assert sorted(DRAWN) == sorted(drawn)
     for p in studies:
         s = load_study(p)
+        if p.stem in DRAWN:  # the folder's definition, whatever this numpy and scipy draw
+            s = from_definition(DRAWN[p.stem], output=s.output, text=s.text)
         stored = [
             s.definition_json(),
             [c.hash for c in s.cases],

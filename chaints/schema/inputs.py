@@ -243,7 +243,7 @@ def _describe(err: ErrorDetails | Mapping[str, Any], model: Any, prefix: tuple[A
     if kind == "nested":
         return _describe(ctx["error"], ctx["model"], (*loc, *ctx["key"]))
     if kind == "refused":
-        loc += ctx["key"]
+        loc += tuple(ctx.get("key", ()))  # a schema-built context has none (pydantic < 2.11)
         return _line(loc, ctx.get("value", value), ctx["rule"])
     if kind == "unknown_key":
         loc += ctx["key"]

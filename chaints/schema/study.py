@@ -479,7 +479,7 @@ SweepValues = Annotated[
         _values_kind,
         custom_error_type="refused",
         custom_error_message=SWEEP_VALUES_RULE,
-        custom_error_context={"rule": SWEEP_VALUES_RULE, "key": ()},
+        custom_error_context={"rule": SWEEP_VALUES_RULE},
     ),
 ]
 
