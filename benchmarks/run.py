@@ -545,7 +545,7 @@ def core_sharing_control(n_runs: int = 2):
 
     def launch(k):
         return subprocess.Popen(
-            [str(exe), "run", str(T2), "-o", str(out / f"t2_{k}.h5"), "--json"],
+            [str(exe), "run", str(T2), "-o", str(out / f"t2_{k}.h5"), "--force", "--json"],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             text=True,

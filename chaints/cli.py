@@ -4,8 +4,9 @@ Exit status (:mod:`chaints.errors`): 0 success, 1 a simulation failed (reason
 printed) or an extra a command needs is not installed, 2 bad input; stopped by
 SIGINT, SIGTERM or SIGUSR1 (:mod:`chaints._util.interrupt`): 128 + the signal
 (130, 143, 138), one line on stderr saying what was kept. Single-dash options
-(``-ts_type arkimex``) go to PETSc's options database. Each command imports the
-layer it drives when it runs: the PETSc layer must be imported after
+(``-ts_type arkimex``) go to PETSc's options database. The files a command writes
+name its command line in their ``history`` (:func:`chaints._util.provenance.invoked`).
+Each command imports the layer it drives when it runs: the PETSc layer must be imported after
 :func:`chaints.solver.options.init` has put the options in place, ``--help``
 stays fast, and without the ``petsc`` extra ``sweep`` and ``fit`` still check
 their input file first.
@@ -30,7 +31,7 @@ from typing import TYPE_CHECKING, NoReturn, TextIO
 
 from ._util import interrupt
 from ._util.atomicfile import WriteError
-from ._util.provenance import history_line
+from ._util.provenance import command_line, history_line, invoked
 from .errors import (
     EXIT_FAILED,
     EXIT_INCOMPLETE,
@@ -61,11 +62,17 @@ def _add_run(sub: _Commands) -> None:
     p = sub.add_parser(
         "run",
         help="simulate one case file",
-        description="Simulate one case. PETSc options (e.g. -ts_type arkimex "
-        "-ts_rtol 1e-8) may follow.",
+        description="Simulate one case into its case file (netCDF-4). PETSc options (e.g. "
+        "-ts_type arkimex -ts_rtol 1e-8) may follow; the case file records them. An existing "
+        "output file is refused unless --force is given.",
     )
     p.add_argument("case", type=Path, help="case file (YAML)")
-    p.add_argument("-o", "--output", type=Path, help="HDF5 output (default: CASE with .h5)")
+    p.add_argument("-o", "--output", type=Path, help="case file to write (default: CASE with .h5)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite an existing output file (its history lines are kept)",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
 
 
@@ -76,6 +83,9 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
 
     case = load_case(args.case)
     out = check_output_path(args.output or args.case.with_suffix(".h5"))
+    existed = out.exists()
+    if existed and not args.force:
+        raise InputError(f"{out} exists: give --force to overwrite it, or another -o")
     for line in outside_box(case):  # still run: the schema's hard limits are what refuses
         print(f"chaints: warning: {args.case}: {line}", file=sys.stderr)
     _start_petsc(petsc_args, lambda: None)  # the case is checked
@@ -83,12 +93,14 @@ def _cmd_run(args: argparse.Namespace, petsc_args: list[str]) -> int:
     from .solver.run import run_case
 
     check_solver_options(case, petsc_args)
-    with interrupt.handling():
+    with interrupt.handling(), invoked(ranks=1):
         res = run_case(case, out)
     if res.status == "interrupted":
         raise Interrupted(
             interrupt.requested() or 2, f"{res.reason}: {args.case} not run, {out} not written"
         )
+    if existed:
+        print(f"chaints: warning: {out} overwritten (--force)", file=sys.stderr)
     if args.json:
         print(
             json.dumps(
@@ -267,7 +279,8 @@ def _add_sweep(sub: _Commands) -> None:
         description="Run every case of a study file into per-case HDF5 files and "
         "one netCDF dataset. Cases already done are skipped. PETSc "
         "options (e.g. -ts_type arkimex) may follow; they apply to "
-        "every case.",
+        "every case run, and each case file records them: a rerun whose options differ "
+        "from those of the cases done says so (--restart recomputes those).",
     )
     p.add_argument("study", type=Path, help="study file (YAML)")
     p.add_argument(
@@ -525,7 +538,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # a crash in a compiled kernel prints the Python stack
     if sys.__stderr__ is not None and not faulthandler.is_enabled():
         faulthandler.enable(sys.__stderr__)
-    ours, petsc_args = split_petsc_args(list(sys.argv[1:] if argv is None else argv))
+    given = list(sys.argv[1:] if argv is None else argv)
+    ours, petsc_args = split_petsc_args(given)
     parser = _Parser(
         prog="chaints",
         description="The free-falling U-folded chain (Markou et al. 2023) "
@@ -536,7 +550,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         add(sub)
     args = parser.parse_args(ours)
     try:
-        with _logging_to_stderr():
+        with _logging_to_stderr(), invoked(command_line(given)):
             return COMMANDS[args.command][1](args, petsc_args)
     except ModuleNotFoundError as err:  # an extra not installed: say which
         extra = _missing_extra(err)

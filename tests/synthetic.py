@@ -349,6 +349,6 @@ def sweep(
             sc.case,
             status="failed" if bad else "ok",
             reason="max_steps 5 reached" if bad else "",
-            extra_attrs=case_attrs(study, sc, []),
+            extra_attrs=case_attrs(study, sc),
         )
     return study, build(study, history="synthetic")

@@ -54,7 +54,7 @@ def fake_case(study, sc, n_frames=None, status="ok", reason="", versions=VERSION
         solver=solver,
         status=status,
         reason=reason,
-        extra_attrs={**versions, **case_attrs(study, sc, [])},
+        extra_attrs={**versions, **case_attrs(study, sc)},
     )
     return metrics
 
@@ -195,7 +195,7 @@ def test_stale_and_foreign_files_are_not_taken(product):
         solver={},
         status="ok",
         reason="",
-        extra_attrs=case_attrs(other, other.cases[0], []),
+        extra_attrs=case_attrs(other, other.cases[0]),
     )
     case_path(s, s.cases[2]).parent.mkdir(parents=True, exist_ok=True)
     case_path(s, s.cases[2]).write_bytes(b"\x89HDF\r\n\x1a\ntruncated")

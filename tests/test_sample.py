@@ -298,7 +298,7 @@ def synthetic_sample(tmp_path_factory):
                 sc.case,
                 status="failed" if sc.index == 3 else "ok",
                 reason="max_steps 5 reached" if sc.index == 3 else "",
-                extra_attrs=case_attrs(study, sc, []),
+                extra_attrs=case_attrs(study, sc),
             )
     return study, build(study, history="synthetic")
 

@@ -279,10 +279,10 @@ from mpi4py import MPI
 import chaints.parallel.sweep as sw
 from chaints.cli import main
 real = sw.run_one
-def run_one(study, sc, petsc_args, rank, ledger):
+def run_one(study, sc, rank, ledger):
     if rank == {bad_rank}:
         raise RuntimeError("injected driver bug")
-    return real(study, sc, petsc_args, rank, ledger)
+    return real(study, sc, rank, ledger)
 sw.run_one = run_one
 sys.exit(main(["sweep", sys.argv[1], "-o", sys.argv[2], "--no-progress"]))
 """

@@ -16,7 +16,9 @@ index the fitted parameters, in the fit file's order).
 
 Variables whose entries have the units of different parameters (the
 Jacobian, the covariance) say so in ``units_note`` and list the units in
-``parameter_units``. Written atomically, read by ``xr.open_dataset``.
+``parameter_units``. Its ``history`` is the fit's command on top of the lines of the
+report it replaces (a rerun fit into the same folder). Written atomically, read by
+``xr.open_dataset``.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 import xarray as xr
 
 from .._util.atomicfile import atomic_path
-from .._util.provenance import history_line
+from .._util.provenance import history_line, prepend, python_call
 from .._version import __version__
 from ..schema.quantities import PARAMETERS
 from ..store import casefile
@@ -68,7 +70,11 @@ def write(
     versions: dict[str, str] | None = None,
     ranks: int = 1,
 ) -> Path:
-    """Write the report of a finished fit; ``history`` and ``best`` are its Evaluations."""
+    """Write the report of a finished fit; ``history`` and ``best`` are its Evaluations.
+
+    The attribute ``history`` gets the command (``chaints fit ...``, or ``run_fit(...)``
+    from Python) on ``ranks`` ranks on top of the lines of the report at ``path``.
+    """
     names = list(spec.names)
     k, n_t = len(names), len(spec.track)
     units = [parameter_units(n)[0] for n in names]
@@ -199,7 +205,10 @@ def write(
         ),
         "keywords": "falling chain, folded chain, calibration, least squares, PETSc TAO",
         "date_created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "history": history_line(size=ranks),
+        "history": prepend(
+            history_line(python_call("run_fit", spec), ranks=ranks),
+            casefile.stored_history(path),
+        ),
         "source": f"chaints {__version__}",
         "references": casefile.REFERENCES,
         "fit_status": status,

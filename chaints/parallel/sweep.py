@@ -30,7 +30,10 @@ end-of-sweep table that ``chaints sweep`` prints.
 
 PETSc options given as ``petsc_args`` reach every case; for options read at
 PETSc's start (``-log_view``) call :func:`chaints.solver.options.init` before
-importing this module.
+importing this module. Each case file records the command-line options it ran with
+(:func:`chaints.solver.run.provenance`); a rerun whose options differ from those of the
+cases it skips says so (:meth:`SweepRun.announce`). The dataset's ``history`` gets the
+command on top, with how many cases it ran (:func:`chaints._util.provenance.history_line`).
 """
 
 from __future__ import annotations
@@ -47,7 +50,13 @@ from mpi4py import MPI
 
 from .._util import interrupt
 from .._util.atomicfile import WriteError
-from .._util.provenance import history_line
+from .._util.provenance import (
+    history_line,
+    invoked,
+    option_differences,
+    parse_options,
+    python_call,
+)
 from ..errors import InputError, Interrupted, OutputError
 from ..model import metrics
 from ..schema.box import box_summary
@@ -55,7 +64,8 @@ from ..schema.case import Case
 from ..schema.study import Study, StudyCase, by_cost, load_study, parse_slice, seconds_per_cost
 from ..solver import options
 from ..solver.check import check_solver_options
-from ..solver.run import run_case, versions
+from ..solver.problem import command_line_options
+from ..solver.run import provenance, run_case
 from ..store import casefile
 from ..store.dataset import build
 from ..store.folder import (
@@ -155,9 +165,7 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def run_one(
-    study: Study, sc: StudyCase, petsc_args: list[str], rank: int, ledger: LedgerWriter
-) -> dict[str, Any]:
+def run_one(study: Study, sc: StudyCase, rank: int, ledger: LedgerWriter) -> dict[str, Any]:
     """Run one case into its file and the rank's ledger; a small record of it for rank 0.
 
     A case stopped by a signal (``"interrupted"``) is neither written nor
@@ -169,9 +177,8 @@ def run_one(
     study
         The study (its output folder, its attributes for the case file).
     sc
-        The case.
-    petsc_args
-        PETSc options for the case.
+        The case (it runs under the PETSc options in the database,
+        :func:`chaints.solver.options.init`).
     rank
         This rank, for the record.
     ledger
@@ -186,7 +193,7 @@ def run_one(
     path = case_path(study, sc)
     t0 = time.perf_counter()
     try:
-        res = run_case(sc.case, path, extra_attrs=case_attrs(study, sc, petsc_args))
+        res = run_case(sc.case, path, extra_attrs=case_attrs(study, sc))
         if res.status == "interrupted":
             return _record(res.status, res.reason, index=sc.index, rank=rank, wall=0.0)
         status, reason, values, solver, series = (
@@ -213,7 +220,7 @@ def run_one(
                 solver=solver,
                 status=status,
                 reason=reason,
-                extra_attrs=case_attrs(study, sc, petsc_args),
+                extra_attrs={**provenance(), **case_attrs(study, sc)},
             )
         except Exception:
             pass
@@ -266,20 +273,18 @@ class CaseRunner:
     ----------
     study
         The study.
-    petsc_args
-        PETSc options for every case.
     rank
         This rank.
     end
         The job's end time (seconds since the epoch), None: no limit.
     """
 
-    def __init__(self, study: Study, petsc_args: list[str], rank: int, end: float | None) -> None:
+    def __init__(self, study: Study, rank: int, end: float | None) -> None:
         self.study = study
-        self.petsc_args = petsc_args
         self.rank = rank
         self.end = end
-        self.ledger = LedgerWriter(study.output / LEDGER_FOLDER, versions())
+        # the ledger's records say what ran them, as the case files do (provenance)
+        self.ledger = LedgerWriter(study.output / LEDGER_FOLDER, provenance())
         self.samples: list[tuple[float, float]] = []
 
     def __call__(self, sc: StudyCase) -> dict[str, Any]:
@@ -289,7 +294,7 @@ class CaseRunner:
             if need > left:
                 why = f"not started: needs about {need:.0f} s, the job has {left:.0f} s"
                 return _record("deferred", why, index=sc.index, rank=self.rank, wall=0.0)
-        rec = run_one(self.study, sc, self.petsc_args, self.rank, self.ledger)
+        rec = run_one(self.study, sc, self.rank, self.ledger)
         if rec["status"] != "interrupted":
             self.samples.append((sc.cost, rec["wall"]))
         return rec
@@ -365,8 +370,10 @@ def run_study(
         logger of :mod:`chaints.parallel.progress`, INFO), ``"none"``, or ``"auto"``: a
         bar when stderr is a terminal, else log lines.
     history
-        The dataset's ``history`` line (default: the command that ran,
-        :func:`chaints._util.provenance.history_line`).
+        The newest line of the dataset's ``history``, above those of the dataset it
+        replaces (default: ``<UTC time>: <command> (on N MPI ranks; K of M cases run, ...)``,
+        the command ``chaints sweep ...`` or ``run_study(...) from Python``:
+        :func:`chaints._util.provenance.history_line`). The case files name the command.
 
     Returns
     -------
@@ -386,7 +393,15 @@ def run_study(
         On every rank, after a signal: the cases in flight are left for a rerun; its
         ``message`` (rank 0) says what was kept.
     """
-    with Collective(comm, where="sweep") as group:
+    call = python_call(
+        "run_study",
+        study,
+        **{"petsc_args": list(petsc_args)} if petsc_args else {},
+        **{"output": output} if output is not None else {},
+        **{"restart": True} if restart else {},
+        **{"slice_spec": slice_spec} if slice_spec is not None else {},
+    )
+    with Collective(comm, where="sweep") as group, invoked(call, ranks=group.size):
         loaded, part = _load(group, study, output, slice_spec)
         options.init(list(petsc_args))
         run = SweepRun(
@@ -501,7 +516,8 @@ class SweepRun:
         return todo
 
     def announce(self) -> None:
-        """Rank 0: the sweep's first line (INFO), then the parameter-box warnings."""
+        """Rank 0: the sweep's first line (INFO), then the parameter-box warnings and the
+        one of :meth:`other_options_line`."""
         study, part, todo = self.study, self.part, self.todo
         where = "" if self.slice_spec is None else f" (slice {self.slice_spec})"
         log.info(
@@ -516,6 +532,44 @@ class SweepRun:
         )
         for line in box_summary(part, study.sweep):  # run anyway: the user is told
             log.warning("%s: %s", study.name, line)
+        other = self.other_options_line()
+        if other is not None:
+            log.warning("%s: %s", study.name, other)
+
+    def other_options_line(self) -> str | None:
+        """Rank 0: the line saying how many of the cases skipped as done ran with other
+        command-line PETSc options than this run's, and which (None: none did).
+
+        Their results stay as they are (a rerun completes a study, it does not redo it);
+        ``--restart`` recomputes them. Cases whose record does not say are not counted.
+        """
+        results = self.results
+        if self.restart or results is None:
+            return None
+        now = parse_options(command_line_options())
+        skipped = {sc.index for sc in self.part} - {sc.index for sc in self.todo}
+        differ: dict[str, tuple[str, set[str]]] = {}
+        count = 0
+        for sc in self.part:
+            summary = results.summary(sc) if sc.index in skipped else None
+            stored = None if summary is None else summary["versions"].get("petsc_options")
+            if not isinstance(stored, str):
+                continue
+            diff = option_differences(now, parse_options(stored))
+            count += bool(diff)
+            for name, (value_now, value_then) in diff.items():
+                differ.setdefault(name, (value_now, set()))[1].add(value_then)
+        if not count:
+            return None
+        said = "; ".join(
+            f"-{name}: {now_} now, {' or '.join(sorted(then))} before"
+            for name, (now_, then) in differ.items()
+        )
+        return (
+            f"{count} of {len(skipped)} cases done before ran with other command-line solver "
+            f"options ({said}): skipped, not recomputed; --restart (restart=True) recomputes "
+            "them"
+        )
 
     # ---------------------------------------------------------------- the queue
 
@@ -537,7 +591,7 @@ class SweepRun:
                 prog.update(rec)
 
         by_index = {sc.index: sc for sc in self.todo}
-        runner = CaseRunner(self.study, self.petsc_args, rank, end)
+        runner = CaseRunner(self.study, rank, end)
         run_queue(
             [sc.index for sc in self.todo], lambda i: runner(by_index[i]), group.comm, on_result
         )
@@ -588,12 +642,12 @@ class SweepRun:
         if self.slice_spec is not None:
             return None
         t0 = time.perf_counter()
+        ran = f"{result.ran} of {result.cases} cases run"
+        line = self.history or history_line(
+            note=f"{ran}, {result.skipped} done before" if result.skipped else ran
+        )
         try:
-            result.dataset = build(
-                self.study,
-                history=self.history or history_line(size=self.group.size),
-                petsc_options=self.petsc_args,
-            )
+            result.dataset = build(self.study, history=line)
         except WriteError as err:
             return f"{err}; every case file is kept: free space and run chaints merge"
         result.dataset_wall = time.perf_counter() - t0

@@ -91,7 +91,8 @@ METRICS: dict[str, tuple[str, str]] = {
     "energy_error": ("1", "max |E(t) + W_d(t) - E(0)| over released potential energy"),
 }
 
-#: solver statistics of one run that the dataset carries -> (units, long_name)
+#: solver statistics of one run, and the tolerances it ran with, that the dataset (and a
+#: sweep's ledger) carries -> (units, long_name)
 SOLVER_STATS: dict[str, tuple[str, str]] = {
     "steps": ("1", "accepted time steps"),
     "rejected_steps": ("1", "rejected time steps"),
@@ -101,4 +102,7 @@ SOLVER_STATS: dict[str, tuple[str, str]] = {
     "jacobian_evals": ("1", "IJacobian evaluations"),
     "wall_time": ("s", "wall time of the case"),
     "t_reached": ("s", "time the integration reached"),
+    "rtol_effective": ("1", "relative tolerance the TS ran with (-ts_rtol over rtol)"),
+    "atol_effective": ("m", "absolute tolerance on the positions the TS ran with"),
+    "atol_velocity_effective": ("m s-1", "absolute tolerance on the velocities the TS ran with"),
 }

@@ -15,6 +15,9 @@ from collections.abc import Sequence
 
 _PETSC_OPT = re.compile(r"^-[A-Za-z][A-Za-z0-9_]+$")
 _NUMBER = re.compile(r"^-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+#: the options :func:`init` starts PETSc with, whatever the command line (not the user's:
+#: :func:`chaints.solver.problem.command_line_options` leaves them out)
+STARTUP = ("-no_signal_handler", "-options_left", "0")
 
 
 def split_petsc_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -57,4 +60,4 @@ def init(petsc_args: Sequence[str] = ()) -> None:
 
             PETSc.Options().insertString(" ".join(petsc_args))
         return
-    petsc4py.init(["chaints", "-no_signal_handler", "-options_left", "0", *petsc_args])
+    petsc4py.init(["chaints", *STARTUP, *petsc_args])

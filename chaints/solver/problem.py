@@ -27,11 +27,13 @@ import numpy as np
 from petsc4py import PETSc
 
 from .._util import interrupt
+from .._util.provenance import options_text, parse_options
 from ..errors import Interrupted
 from ..model import kernels, state
 from ..model.trajectory import Trajectory
 from ..schema.case import Case
 from .events import PhaseEvents
+from .options import STARTUP
 from .reasons import SNES_REASONS, TS_REASONS, code_of
 from .recorder import Recorder
 
@@ -211,6 +213,43 @@ def push_options(case: Case) -> dict[str, str | None]:
     return before
 
 
+def command_line_options() -> str:
+    """The options in PETSc's database that no case put there, as text (``-ts_rtol 1e-8``).
+
+    Those of the command line (or a script's :func:`chaints.solver.options.init`, or
+    ``PETSC_OPTIONS``) without :data:`~chaints.solver.options.STARTUP`: outside a case's
+    :func:`push_options`, what every case runs under besides its ``petsc:`` mapping and our
+    defaults. Empty when there are none.
+    """
+    startup = parse_options(" ".join(STARTUP))
+    given = PETSc.Options().getAll()
+    return options_text({k: v for k, v in given.items() if k not in startup or startup[k] != v})
+
+
+def effective_tolerances(ts: PETSc.TS, size: int) -> dict[str, float]:
+    """The tolerances the TS runs with once set from the options (``-ts_rtol`` over ``rtol``).
+
+    Returns ``rtol_effective``, ``atol_effective`` (on the positions) and
+    ``atol_velocity_effective`` (on the velocities): the entries of a vector tolerance
+    (TSSetVTolerances) where one is set.
+    """
+    velocity = state.is_velocity(size)
+
+    def parts(tol: float | PETSc.Vec) -> tuple[float, float]:
+        if isinstance(tol, PETSc.Vec):
+            values = tol.getArray(readonly=True)
+            return float(values[~velocity][0]), float(values[velocity][0])
+        return float(tol), float(tol)
+
+    rtol, atol = ts.getTolerances()
+    x_atol, v_atol = parts(atol)
+    return {
+        "rtol_effective": parts(rtol)[0],
+        "atol_effective": x_atol,
+        "atol_velocity_effective": v_atol,
+    }
+
+
 def restore_options(before: dict[str, str | None]) -> None:
     """Drop every option added since ``before``: one case's options never reach the next."""
     opts = PETSc.Options()
@@ -287,6 +326,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
     )
     ts.setEventTolerances(vtol=list(events.tolerances))
     ts.setFromOptions()
+    tolerances = effective_tolerances(ts, prob.size)
 
     U = PETSc.Vec().createWithArray(chain.pack(X0, np.zeros_like(X0)), comm=PETSc.COMM_SELF)  # type: ignore[arg-type]
     ts.solve(U)
@@ -304,6 +344,7 @@ def _integrate(case: Case, X0: np.ndarray) -> Trajectory:
         "converged_reason": TS_REASONS.get(code, str(code)),
         "t_reached": ts.getTime(),
         "wall_time": time.perf_counter() - wall.start,
+        **tolerances,
     }
     X, V = chain.frames(np.array(recorder.states))
     return Trajectory(

@@ -22,12 +22,13 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from .._util import interrupt
+from .._util.provenance import history_line, python_call
 from .._version import __version__
 from ..model import metrics
 from ..schema.case import Case
 from ..store import casefile
 from .equilibrium import EquilibriumError, solve_equilibrium
-from .problem import integrate
+from .problem import command_line_options, integrate
 
 
 @dataclass
@@ -78,7 +79,11 @@ def run_case(
     """Solve ``case``: its rest shape, the release, the metrics; write its file if asked.
 
     PETSc options must already be in the options database
-    (:func:`chaints.solver.options.init`); they apply to the TS, its SNES, KSP and PC.
+    (:func:`chaints.solver.options.init`); they apply to the TS, its SNES, KSP and PC. The
+    case file records them (the root attribute ``petsc_options``, :func:`provenance`), the
+    tolerances the TS ran with (``/solver``: ``rtol_effective``, ...) and, on top of the
+    replaced file's ``history``, the command that ran
+    (:func:`chaints._util.provenance.history_line`; from Python: ``run_case(...)``).
     A simulation failure never raises: it comes back as ``status = "failed"`` with its
     reason, and the case file records it too, with the frames computed so far. On a stop
     request (:mod:`chaints._util.interrupt`) the run ends at its next step and comes back
@@ -92,8 +97,8 @@ def run_case(
     output
         The case file to write (netCDF-4, docs/case.md); None writes nothing.
     extra_attrs
-        More root attributes for the case file, after the software versions
-        (:func:`versions`); a sweep adds its bookkeeping.
+        More root attributes for the case file, after :func:`provenance`; a sweep adds its
+        bookkeeping.
 
     Returns
     -------
@@ -110,6 +115,7 @@ def run_case(
     solver: dict[str, Any] = {}
     notes: list[str] = []
     values = metrics.undefined()
+    ran_with = provenance()  # before the case's own options are pushed
     try:
         if interrupt.requested():
             return _interrupted(solver, wall0)
@@ -151,7 +157,7 @@ def run_case(
     solver["wall_time"] = time.perf_counter() - wall0
     path = None
     if output is not None:
-        attrs = {**versions(), **(extra_attrs or {})}
+        attrs = {**ran_with, **(extra_attrs or {})}
         path = casefile.write(
             output,
             params=case.resolved(),
@@ -163,6 +169,7 @@ def run_case(
             extra_attrs=attrs,
             effective=case.model_params(),
             notes=notes,
+            history=history_line(python_call("run_case", case, output)),
         )
     return CaseResult(
         status=status,
@@ -202,3 +209,16 @@ def versions() -> dict[str, str]:
         "mpi_library": MPI.Get_library_version().splitlines()[0].strip(),
         "mpi4py_version": mpi4py.__version__,
     }
+
+
+def provenance() -> dict[str, str]:
+    """How this process runs a case: :func:`versions` and ``petsc_options``, the PETSc
+    options of its command line (:func:`chaints.solver.problem.command_line_options`).
+
+    Returns
+    -------
+    dict of str to str
+        The root attributes of a case file that say what ran it (a sweep's ledger records
+        them too).
+    """
+    return {**versions(), "petsc_options": command_line_options()}

@@ -40,7 +40,7 @@ import h5py
 import numpy as np
 
 from .._util.atomicfile import write_bytes
-from .._util.provenance import history_line
+from .._util.provenance import history_line, prepend
 from .._version import __version__
 from ..schema.quantities import METRICS, PARAMETERS
 
@@ -111,8 +111,12 @@ def write(
     extra_attrs: Mapping[str, Any] | None = None,
     effective: Mapping[str, Any] | None = None,
     notes: list[str] | None = None,
+    history: str | None = None,
 ) -> Path:
     """Write one case file, atomically: under its final name only when complete.
+
+    The root attribute ``history`` is ``history`` on top of the lines of the file it
+    replaces (:func:`stored_history`): a recomputed case keeps its audit trail.
 
     Parameters
     ----------
@@ -135,6 +139,9 @@ def write(
         The per-element values the kernels used (``Case.model_params()``), to ``/model``.
     notes
         The phases the run did not reach, ``/metrics``'s attribute ``notes``.
+    history
+        The newest line of ``history``: the command that ran the case
+        (:func:`chaints._util.provenance.history_line`, its default).
 
     Returns
     -------
@@ -147,13 +154,14 @@ def write(
         The disk refused the file (full, read-only); nothing is left under ``path``.
     """
     path = Path(path)
+    lines = prepend(history or history_line(), stored_history(path))
     buf = io.BytesIO()
     with h5netcdf.File(buf, "w") as nc:
         nc.attrs.update(
             {
                 "Conventions": CONVENTIONS,
                 "title": _title(params),
-                "history": history_line(),
+                "history": lines,
                 "source": f"chaints {__version__}",
                 "references": REFERENCES,
                 "layout_version": LAYOUT_VERSION,
@@ -172,6 +180,30 @@ def write(
         nc.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
         nc.attrs["complete"] = 1
     return write_bytes(path, buf.getbuffer())
+
+
+def stored_history(path: str | Path) -> str | None:
+    """The ``history`` attribute of the netCDF-4 (HDF5) file at ``path``: a case file, a
+    dataset or a fit's report; None when there is no file, or it cannot be read.
+
+    Parameters
+    ----------
+    path
+        The file about to be replaced.
+
+    Returns
+    -------
+    str or None
+        Its history lines, newest first.
+    """
+    if not Path(path).exists():
+        return None
+    try:
+        with h5py.File(path, "r") as h5:
+            value = _plain(h5.attrs.get("history"))
+    except (OSError, ValueError, KeyError, RuntimeError):
+        return None  # damaged: what it said is lost with it
+    return value if isinstance(value, str) and value else None
 
 
 def _title(params: Mapping[str, Any]) -> str:

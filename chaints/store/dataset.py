@@ -17,11 +17,15 @@ The dataset ``<output>/<study name>.nc`` (netCDF-4):
   ``reference_elements`` not set) is NaN, the ``petsc`` mapping its JSON text;
 * every metric of :data:`chaints.schema.quantities.METRICS` (float, NaN when absent),
   ``status`` ("ok", "failed" or "missing": no valid case file) and ``reason``,
-  the solver statistics (``t_reached`` among them) and ``case_file``;
+  the solver statistics (``t_reached`` among them) and the tolerances the TS ran with
+  (``rtol_effective``, ...: :data:`chaints.schema.quantities.SOLVER_STATS`),
+  ``petsc_options`` (the command line's PETSc options the case ran with) and
+  ``case_file``;
 * ``tip_y(..., t)`` and ``support_tension(..., t)``, NaN where a case wrote
   no frame (:data:`PADDING`);
 * ``Conventions``, ``title``, the ACDD attributes (:func:`metadata`),
-  ``history``, ``source``, ``references``, versions and ``study`` (the study
+  ``history`` (the building command on top of the lines of the dataset it
+  replaces), ``source``, ``references``, versions and ``study`` (the study
   file's text).
 
 Only one case's trajectories are in memory at a time: the summary variables
@@ -50,6 +54,7 @@ import numpy as np
 import xarray as xr
 
 from .._util.atomicfile import atomic_path
+from .._util.provenance import options_text, parse_options, prepend
 from .._version import __version__
 from ..schema.case import Case
 from ..schema.quantities import METRICS, PARAMETERS, SOLVER_STATS
@@ -79,6 +84,10 @@ PADDING = (
 )
 #: (units, long_name) of the case key that PARAMETERS leaves out
 PETSC_OPTIONS = ("", "PETSc options of the case (JSON mapping)")
+#: the long_name of ``petsc_options``, the command line's PETSc options of each case
+COMMAND_LINE_OPTIONS = (
+    "PETSc options of the command line the case ran with ('unknown': not recorded)"
+)
 #: case keys that may be null in a resolved case (``resolved()`` fills k_contact in)
 NULLABLE = tuple(
     k
@@ -93,13 +102,7 @@ def dataset_path(study: Study) -> Path:
     return study.output / f"{study.name}.nc"
 
 
-def build(
-    study: Study,
-    *,
-    history: str,
-    petsc_options: list[str] | None = None,
-    path: str | Path | None = None,
-) -> Path:
+def build(study: Study, *, history: str, path: str | Path | None = None) -> Path:
     """Write the study's dataset from its output folder; returns its path.
 
     Each case comes from the ledger when it holds a record of the case file
@@ -113,10 +116,9 @@ def build(
     study
         The study whose output folder holds the cases.
     history
-        The dataset's ``history`` attribute: the command that builds it
-        (:func:`chaints._util.provenance.history_line`).
-    petsc_options
-        The PETSc options the cases ran with, recorded in the attributes.
+        The newest line of the dataset's ``history``: the command that builds it
+        (:func:`chaints._util.provenance.history_line`). The lines of the dataset it
+        replaces stay below it.
     path
         Where to write the dataset (default :func:`dataset_path`).
 
@@ -134,7 +136,8 @@ def build(
     results = Results(study, damaged_action="left out of the dataset (status missing)")
     found = {sc.index: results.lookup(sc) for sc in study.cases}
     times = frame_grid(study)
-    ds = _summary_dataset(study, found, times, history, petsc_options, results.damaged)
+    history = prepend(history, casefile.stored_history(out))
+    ds = _summary_dataset(study, found, times, history, results.damaged)
     # a refused write (netCDF-C's "HDF error" included) is atomic_path's WriteError
     with atomic_path(out) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
@@ -218,7 +221,6 @@ def _summary_dataset(
     found: dict,
     times: np.ndarray,
     history: str,
-    petsc_options: list[str] | None,
     damaged: dict[int, str] | None = None,
 ) -> xr.Dataset:
     """Every variable but the time series, with CF attributes; ``damaged``: the reason
@@ -232,6 +234,7 @@ def _summary_dataset(
     status = grid("missing", object)
     reason = grid("no complete case file", object)
     files = grid("", object)
+    options = grid("", object)
     for sc in cases:
         at = _position(study, sc)
         files[at] = case_path(study, sc).relative_to(study.output).as_posix()
@@ -241,6 +244,7 @@ def _summary_dataset(
                 reason[at] = f"damaged case file ({damaged[sc.index]})"
             continue
         status[at], reason[at] = s["status"], s["reason"]
+        options[at] = _command_line(s["versions"].get("petsc_options"))
         for k in METRICS:
             data[k][at] = s["metrics"].get(k, math.nan)
         for k in SOLVER_STATS:  # absent from older records and case files: NaN
@@ -286,6 +290,7 @@ def _summary_dataset(
     vars_["reason"] = xr.Variable(dims, reason, {"long_name": "why a case failed"})
     for k, (units, long_name) in SOLVER_STATS.items():
         vars_[k] = xr.Variable(dims, data[k], {"units": units, "long_name": long_name})
+    vars_["petsc_options"] = xr.Variable(dims, options, {"long_name": COMMAND_LINE_OPTIONS})
     vars_["case_file"] = xr.Variable(
         dims, files, {"long_name": "case file (netCDF-4), relative to the output folder"}
     )
@@ -302,10 +307,17 @@ def _summary_dataset(
         **_versions(s for _, s in found.values()),
         "study_name": study.name,
         "combine": study.combine,
-        "petsc_options": json.dumps(list(petsc_options or [])),
         "study": study.text,
     }
     return xr.Dataset(vars_, coords=coords, attrs=attrs)
+
+
+def _command_line(stored: Any) -> str:
+    """A case's recorded ``petsc_options`` as text; chaints 0.2.0's JSON list of arguments
+    too, and ``"unknown"`` for a record that has none."""
+    if not isinstance(stored, str):
+        return "unknown"
+    return options_text(parse_options(stored)) if stored.startswith("[") else stored
 
 
 def parameter_attrs(key: str) -> dict[str, str]:
@@ -444,7 +456,8 @@ def merge(
     output_dir
         A study's output folder.
     history
-        The dataset's ``history`` attribute (the command).
+        The newest line of the dataset's ``history`` (the command,
+        :func:`chaints._util.provenance.history_line`), on top of the replaced dataset's.
     study_file
         The study file; default: the one the folder stores, ``study.json``
         (:func:`chaints.store.folder.read_study`).

@@ -118,8 +118,9 @@ def adopt_flat_layout(output: str | Path) -> int:
     return moved
 
 
-def case_attrs(study: Study, sc: StudyCase, petsc_args: list[str]) -> dict[str, Any]:
-    """Root attributes a case file carries so that ``chaints merge`` needs nothing else."""
+def case_attrs(study: Study, sc: StudyCase) -> dict[str, Any]:
+    """Root attributes a case file carries so that ``chaints merge`` needs nothing else
+    (the PETSc options it ran with are :func:`chaints.solver.run.provenance`'s)."""
     return {
         "case_hash": sc.hash,
         "case_json": case_json(sc.case),
@@ -128,7 +129,6 @@ def case_attrs(study: Study, sc: StudyCase, petsc_args: list[str]) -> dict[str, 
         "study_definition": study.definition_json(),
         "sweep_index": list(sc.sweep_index),
         "sweep_coords": json.dumps(sc.coords),
-        "petsc_options": list(petsc_args),
     }
 
 
