@@ -1316,10 +1316,9 @@ FIT_RUNS = [
 def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3):
     """A fit's output folder with a synthetic report (``chaints.calibration.report.write``): a
     parabolic fall filmed at 21 frames, six runs (one failed), the last one the best."""
-    from types import SimpleNamespace
-
     from chaints.calibration import report as fitreport
     from chaints.calibration import spec as fitspec
+    from chaints.calibration.runs import Evaluation, Solution
     from chaints.calibration.track import Track
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -1337,7 +1336,7 @@ def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3)
         miss = 10.0 if status == "failed" else 1e-3 * (1 + abs(i - 5)) * rng.standard_normal(m)
         r = np.full(m, 1.0) * miss / spec.scale
         history.append(
-            SimpleNamespace(
+            Evaluation(
                 index=i,
                 stage=stage,
                 u=np.array(u),
@@ -1351,19 +1350,18 @@ def fit_report(folder: Path, *, with_x: bool = True, sigma: float | None = 1e-3)
         )
     k = len(spec.names)
     cov = np.diag([1e-12, 4e-8])
-    fitreport.write(
-        folder / "fit.nc",
-        spec,
-        history=history,
+    solution = Solution(
         best=history[-1],
         jacobian=np.ones((m, k)),
         covariance=cov,
         correlation=np.eye(k),
         status="CONVERGED_GRTOL",
+        converged=True,
         tao_type="pounders",
         iterations=5,
         wall=1.0,
     )
+    fitreport.write(folder / "fit.nc", spec, history, solution)
     with xr.open_dataset(folder / "fit.nc") as ds:
         return ds.load()
 

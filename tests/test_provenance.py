@@ -221,10 +221,9 @@ def test_the_options_each_case_ran_with_are_in_the_dataset(study, tmp_path):
 
 
 def test_a_rerun_fit_keeps_the_history_of_the_report_it_replaces(tmp_path):
-    from types import SimpleNamespace
-
     from chaints.calibration import report
     from chaints.calibration import spec as fitspec
+    from chaints.calibration.runs import Evaluation, Solution
     from chaints.calibration.track import Track
 
     t = np.linspace(0.0, 0.05, 6)
@@ -233,7 +232,7 @@ def test_a_rerun_fit_keeps_the_history_of_the_report_it_replaces(tmp_path):
         {"track": "track.csv", "fit": {"c_d": {"min": 1e-5, "max": 1e-3}}, "sigma": 1e-3},
         base_dir=tmp_path,
     ).spec()
-    run = SimpleNamespace(
+    run = Evaluation(
         index=0,
         stage="design",
         u=np.array([0.5]),
@@ -244,25 +243,25 @@ def test_a_rerun_fit_keeps_the_history_of_the_report_it_replaces(tmp_path):
         residual=np.zeros(len(t)),
         wall=1.0,
     )
-    kwargs = dict(
-        history=[run],
+    solution = Solution(
         best=run,
         jacobian=np.ones((len(t), 1)),
         covariance=np.eye(1),
         correlation=np.eye(1),
         status="CONVERGED_GATOL",
+        converged=True,
         tao_type="pounders",
         iterations=1,
         wall=1.0,
     )
     path = tmp_path / report.REPORT_FILE
-    report.write(path, spec, ranks=2, **kwargs)
+    report.write(path, spec, [run], solution, ranks=2)
     (first,) = history(path)
     assert re.fullmatch(
         line_of(f"run_fit(<FitSpec {spec.name!r}>) from Python (on 2 MPI ranks)"), first
     )
     with invoked(command_line(["fit", "f.yaml", "-tao_type", "brgn"])):
-        report.write(path, spec, ranks=1, **kwargs)
+        report.write(path, spec, [run], solution, ranks=1)
     lines = history(path)
     assert re.fullmatch(line_of("chaints fit f.yaml -tao_type brgn (on 1 MPI rank)"), lines[0])
     assert lines[1:] == [first]

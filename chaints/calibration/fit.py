@@ -58,6 +58,7 @@ from ..solver.run import run_case, versions
 from ..store.folder import check_output
 from . import report, uncertainty
 from .report import BEST_FILE, REPORT_FILE
+from .runs import Evaluation, Solution
 from .spec import FitSpec, load_fit
 from .track import Track, residuals, tip_at
 
@@ -80,21 +81,6 @@ DEFAULT_TYPE = "pounders"
 #: moves a parameter by a fraction of its sigma
 STALL_RTOL = 1e-7
 STALL_ITERATIONS = 5
-
-
-@dataclasses.dataclass
-class Evaluation:
-    """One model run of the fit: where (``u``: unit coordinates), its residuals and cost."""
-
-    index: int
-    stage: str  # design, tao, derivative, jacobian
-    u: np.ndarray
-    values: dict[str, float]
-    status: str
-    reason: str
-    cost: float  # 1/2 |r|^2
-    residual: np.ndarray
-    wall: float
 
 
 @dataclasses.dataclass
@@ -444,42 +430,43 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
     solved = _solve(ev, start, progress)
     best, jac = _at_solution(spec, ev, solved.u)
     cov = uncertainty.covariance(jac, best.residual, absolute=spec.sigma is not None)
-    corr = uncertainty.correlation(cov)
-    sigma = np.sqrt(np.diag(cov))
     chi2 = uncertainty.reduced_chi2(best.residual, k)
-    notes = _notes(spec, best, sigma, chi2)
+    notes = _notes(spec, best, np.sqrt(np.diag(cov)), chi2)
     if solved.stalled is not None:
         notes.insert(
             0,
             f"stopped at TAO iteration {solved.stalled}: the best cost improved by less than "
             f"{STALL_RTOL:g} of itself over {STALL_ITERATIONS} iterations (CONVERGED_USER)",
         )
-    wall = time.perf_counter() - t0
-    status = _reason_name(solved.reason)
+    solution = Solution(
+        best=best,
+        jacobian=jac,
+        covariance=cov,
+        correlation=uncertainty.correlation(cov),
+        status=_reason_name(solved.reason),
+        converged=solved.reason > 0 and best.status == "ok",
+        tao_type=solved.tao_type,
+        iterations=solved.iterations,
+        wall=time.perf_counter() - t0,
+        notes=notes,
+    )
     case_file = spec.output / BEST_FILE if (spec.output / BEST_FILE).exists() else None
     report_file = report.write(
         spec.output / REPORT_FILE,
         spec,
-        history=ev.history,
-        best=best,
-        jacobian=jac,
-        covariance=cov,
-        correlation=corr,
-        status=status,
-        tao_type=solved.tao_type,
-        iterations=solved.iterations,
-        wall=wall,
+        ev.history,
+        solution,
         petsc_args=petsc_args,
-        notes=notes,
         versions=versions(),
         ranks=ranks,
     )
     names = spec.names
+    corr = solution.correlation
     return FitResult(
-        status=status,
-        converged=solved.reason > 0 and best.status == "ok",
+        status=solution.status,
+        converged=solution.converged,
         parameters=dict(best.values),
-        sigma={n: float(s) for n, s in zip(names, sigma, strict=True)},
+        sigma={n: float(s) for n, s in zip(names, solution.sigma, strict=True)},
         correlation={
             a: {b: float(corr[i, j]) for j, b in enumerate(names)} for i, a in enumerate(names)
         },
@@ -487,9 +474,9 @@ def _fit(spec: FitSpec, ev: Evaluator, petsc_args: list[str], progress: bool) ->
         chi2_reduced=chi2,
         evaluations=len(ev.history),
         failed=sum(e.status != "ok" for e in ev.history),
-        iterations=solved.iterations,
-        tao_type=solved.tao_type,
-        wall=wall,
+        iterations=solution.iterations,
+        tao_type=solution.tao_type,
+        wall=solution.wall,
         output=spec.output,
         report=report_file,
         case_file=case_file,

@@ -24,7 +24,7 @@ report it replaces (a rerun fit into the same folder). Written atomically, read 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,7 @@ from .._version import __version__
 from ..schema.quantities import PARAMETERS
 from ..store import casefile
 from ..store.dataset import cf_encoding
+from .runs import Evaluation, Solution
 from .spec import OFFSET, FitSpec
 
 #: what ``chaints fit`` writes into its output folder: this report, the best-fit case file
@@ -55,29 +56,40 @@ def parameter_units(name: str) -> tuple[str, str]:
 def write(
     path: str | Path,
     spec: FitSpec,
+    history: Sequence[Evaluation],
+    solution: Solution,
     *,
-    history: Sequence[Any],
-    best: Any,
-    jacobian: np.ndarray,
-    covariance: np.ndarray,
-    correlation: np.ndarray,
-    status: str,
-    tao_type: str,
-    iterations: int,
-    wall: float,
     petsc_args: Sequence[str] = (),
-    notes: Sequence[str] = (),
-    versions: dict[str, str] | None = None,
+    versions: Mapping[str, str] | None = None,
     ranks: int = 1,
 ) -> Path:
-    """Write the report of a finished fit; ``history`` and ``best`` are its Evaluations.
+    """Write the report of a finished fit (the module doc lists what it holds).
 
-    The attribute ``history`` gets the command (``chaints fit ...``, or ``run_fit(...)``
-    from Python) on ``ranks`` ranks on top of the lines of the report at ``path``.
+    Parameters
+    ----------
+    path
+        The report file (:data:`REPORT_FILE` in the fit's output folder), written
+        atomically.
+    spec
+        The fit.
+    history
+        Every model run of the fit, in order.
+    solution
+        Where it ended: the best run, the Jacobian, the covariance.
+    petsc_args
+        The command line's PETSc options.
+    versions
+        The software versions (:func:`chaints.solver.run.versions`), as attributes.
+    ranks
+        The MPI ranks the fit ran on, for the ``history`` line.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``. Its ``history`` is the command (``chaints fit ...``, or ``run_fit(...)``
+        from Python) on top of the lines of the report it replaces.
     """
     names = list(spec.names)
-    k, n_t = len(names), len(spec.track)
-    units = [parameter_units(n)[0] for n in names]
     coords = {
         # names as an auxiliary coordinate: CF's coordinate variables are numeric
         "parameter_name": (
@@ -88,9 +100,27 @@ def write(
         "t": ("t", spec.track.t, {"units": "s", "long_name": "film time"}),
         "evaluation": ("evaluation", np.arange(len(history)), {"long_name": "model run, in order"}),
     }
-    v: dict[str, Any] = {}
-    sigma = np.sqrt(np.diag(covariance))
-    for i, (name, p) in enumerate(zip(names, spec.parameters, strict=True)):
+    variables = {
+        **_parameters(spec, history, solution),
+        **_runs(spec, history),
+        **_at_the_solution(spec, solution),
+    }
+    attrs = {**_attributes(path, spec, history, solution, ranks, petsc_args), **(versions or {})}
+    ds = xr.Dataset(variables, coords=coords, attrs=attrs)
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
+    return Path(path)
+
+
+#: a report's variables: name -> (dimensions, values, attributes)
+_Variables = dict[str, tuple[Any, Any, dict[str, Any]]]
+
+
+def _parameters(spec: FitSpec, history: Sequence[Evaluation], solution: Solution) -> _Variables:
+    """Each fitted parameter in every run, at the best fit and its sigma."""
+    v: _Variables = {}
+    sigma = solution.sigma
+    for i, (name, p) in enumerate(zip(spec.names, spec.parameters, strict=True)):
         u, long_name = parameter_units(name)
         v[name] = (
             "evaluation",
@@ -99,7 +129,7 @@ def write(
         )
         v[f"{name}_fit"] = (
             (),
-            best.values[name],
+            solution.best.values[name],
             {
                 "units": u,
                 "long_name": f"{long_name}, best fit",
@@ -114,47 +144,59 @@ def write(
             sigma[i],
             {"units": u, "long_name": f"{long_name}, 1-sigma uncertainty of the best fit"},
         )
-    v["u"] = (
-        ("evaluation", "parameter"),
-        np.array([e.u for e in history]).reshape(len(history), k),
-        {
-            "units": "1",
-            "long_name": "unit coordinates of the run: the bounds mapped onto [0, 1] "
-            "(log parameters linearly in log)",
-        },
-    )
-    scale_note = "sigma" if spec.sigma is not None else "1 m"
-    v["cost"] = (
-        "evaluation",
-        np.array([e.cost for e in history]),
-        {
-            "units": "1",
-            "long_name": f"1/2 sum of squared residuals, residuals in units of {scale_note}",
-        },
-    )
-    v["status"] = (
-        "evaluation",
-        np.array([e.status for e in history], dtype=object),
-        {"long_name": "run status: ok or failed"},
-    )
-    v["reason"] = (
-        "evaluation",
-        np.array([e.reason for e in history], dtype=object),
-        {"long_name": "why a run failed"},
-    )
-    v["stage"] = (
-        "evaluation",
-        np.array([e.stage for e in history], dtype=object),
-        {"long_name": "what asked for the run: design, tao, derivative or jacobian"},
-    )
-    v["wall_time"] = (
-        "evaluation",
-        np.array([e.wall for e in history]),
-        {"units": "s", "long_name": "wall time of the run"},
-    )
+    return v
 
-    residual = best.residual * spec.scale
+
+def _runs(spec: FitSpec, history: Sequence[Evaluation]) -> _Variables:
+    """Every run: where (unit coordinates), its cost, status, reason, stage and wall time."""
+    k = len(spec.names)
+    scale_note = "sigma" if spec.sigma is not None else "1 m"
+    text = {
+        "status": "run status: ok or failed",
+        "reason": "why a run failed",
+        "stage": "what asked for the run: design, tao, derivative or jacobian",
+    }
+    return {
+        "u": (
+            ("evaluation", "parameter"),
+            np.array([e.u for e in history]).reshape(len(history), k),
+            {
+                "units": "1",
+                "long_name": "unit coordinates of the run: the bounds mapped onto [0, 1] "
+                "(log parameters linearly in log)",
+            },
+        ),
+        "cost": (
+            "evaluation",
+            np.array([e.cost for e in history]),
+            {
+                "units": "1",
+                "long_name": f"1/2 sum of squared residuals, residuals in units of {scale_note}",
+            },
+        ),
+        **{
+            name: (
+                "evaluation",
+                np.array([getattr(e, name) for e in history], dtype=object),
+                {"long_name": long_name},
+            )
+            for name, long_name in text.items()
+        },
+        "wall_time": (
+            "evaluation",
+            np.array([e.wall for e in history]),
+            {"units": "s", "long_name": "wall time of the run"},
+        ),
+    }
+
+
+def _at_the_solution(spec: FitSpec, solution: Solution) -> _Variables:
+    """The film, the model and their difference at the best fit, the Jacobian there,
+    the parameters' covariance and correlation."""
+    n_t = len(spec.track)
+    residual = solution.best.residual * spec.scale
     film = {"y": spec.track.y, "x": spec.track.x}
+    v: _Variables = {}
     for j, comp in enumerate(spec.track.components):
         part = slice(j * n_t, (j + 1) * n_t)
         v[f"track_{comp}"] = ("t", film[comp], {"units": "m", "long_name": f"tip {comp}, filmed"})
@@ -170,7 +212,7 @@ def write(
         )
         v[f"jacobian_{comp}"] = (
             ("parameter", "t"),
-            (jacobian[part] * spec.scale).T,
+            (solution.jacobian[part] * spec.scale).T,
             {
                 "long_name": f"d residual_{comp} / d parameter at the best fit",
                 "units_note": "m per unit of the parameter (parameter_units)",
@@ -178,12 +220,12 @@ def write(
         )
     v["parameter_units"] = (
         "parameter",
-        np.array(units, dtype=object),
+        np.array([parameter_units(n)[0] for n in spec.names], dtype=object),
         {"long_name": "units of each fitted parameter"},
     )
     v["covariance"] = (
         ("parameter", "parameter_b"),
-        covariance,
+        solution.covariance,
         {
             "long_name": "covariance of the best-fit parameters (linearised, from the Jacobian)",
             "units_note": "entry (i, j) in the units of parameter i times those of parameter j",
@@ -191,17 +233,30 @@ def write(
     )
     v["correlation"] = (
         ("parameter", "parameter_b"),
-        correlation,
+        solution.correlation,
         {"units": "1", "long_name": "correlation of the best-fit parameters"},
     )
+    return v
 
-    attrs = {
+
+def _attributes(
+    path: str | Path,
+    spec: FitSpec,
+    history: Sequence[Evaluation],
+    solution: Solution,
+    ranks: int,
+    petsc_args: Sequence[str],
+) -> dict[str, Any]:
+    """The report's global attributes (CF and ACDD; the fit's outcome and definition)."""
+    notes = solution.notes
+    return {
         "Conventions": "CF-1.10, ACDD-1.3",
         "title": f"{spec.title}: fit of the model to a filmed tip track",
         "summary": (
-            f"Least-squares fit of {', '.join(names)} of the falling folded chain (discrete "
-            f"bead model of Markou et al. 2023) to the tip track {spec.track.source}, "
-            f"with PETSc TAO ({tao_type}); every model run, the best fit and its uncertainty"
+            f"Least-squares fit of {', '.join(spec.names)} of the falling folded chain "
+            f"(discrete bead model of Markou et al. 2023) to the tip track "
+            f"{spec.track.source}, with PETSc TAO ({solution.tao_type}); every model run, "
+            "the best fit and its uncertainty"
         ),
         "keywords": "falling chain, folded chain, calibration, least squares, PETSc TAO",
         "date_created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -211,23 +266,18 @@ def write(
         ),
         "source": f"chaints {__version__}",
         "references": casefile.REFERENCES,
-        "fit_status": status,
+        "fit_status": solution.status,
         "fit_notes": "; ".join(notes) if notes else "none",
-        "tao_type": tao_type,
-        "iterations": iterations,
+        "tao_type": solution.tao_type,
+        "iterations": solution.iterations,
         "evaluations": len(history),
         "failed_evaluations": sum(e.status != "ok" for e in history),
-        "best_cost": best.cost,
-        "best_evaluation": best.index,
+        "best_cost": solution.best.cost,
+        "best_evaluation": solution.best.index,
         "position_sigma": spec.sigma if spec.sigma is not None else "estimated from the residuals",
-        "wall_time": wall,
+        "wall_time": solution.wall,
         "window": list(spec.window),
         "petsc_options": json.dumps(list(petsc_args)),
         "fit_definition": spec.definition_json(),
         "fit_file": spec.text,
-        **(versions or {}),
     }
-    ds = xr.Dataset(v, coords=coords, attrs=attrs)
-    with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
-    return Path(path)
