@@ -398,6 +398,46 @@ def _cmd_status(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return EXIT_OK
 
 
+def _add_verify(sub: _Commands) -> None:
+    p = sub.add_parser(
+        "verify",
+        help="read every case file of a sweep's output folder and name the damaged ones "
+        "(MPI: mpiexec -n N)",
+        description="Read every case file in OUTPUT_DIR in full: compare it with the sha256 "
+        "its ledger record keeps and its arrays with their checksums, and name the damaged "
+        "ones (sweep, status and merge believe the ledger without reading the files). Exit "
+        "status 1 when one is damaged. With --recompute, move them aside "
+        "(*.h5.damaged) and run the sweep again on the folder; PETSc options may follow.",
+    )
+    p.add_argument("output_dir", type=Path, help="the sweep's output folder")
+    p.add_argument("--study", type=Path, help="study file (default: the one stored in the folder)")
+    p.add_argument(
+        "--recompute",
+        action="store_true",
+        help="move the damaged files aside and recompute them (a sweep on the folder)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _cmd_verify(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    if args.recompute:
+        _start_petsc(petsc_args, lambda: None)
+    else:
+        _no_solver_options("verify", petsc_args)
+    from dataclasses import asdict
+
+    from mpi4py import MPI
+
+    from .parallel.verify import verify_folder
+
+    res = verify_folder(
+        args.output_dir, study_file=args.study, recompute=args.recompute, petsc_args=petsc_args
+    )
+    if MPI.COMM_WORLD.Get_rank() == 0:
+        print(json.dumps(asdict(res)) if args.json else res.report())
+    return EXIT_FAILED if res.damaged and not res.recomputed else EXIT_OK
+
+
 def _add_fit(sub: _Commands) -> None:
     p = sub.add_parser(
         "fit",
@@ -530,6 +570,7 @@ COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "sweep": (_add_sweep, _cmd_sweep),
     "merge": (_add_merge, _cmd_merge),
     "status": (_add_status, _cmd_status),
+    "verify": (_add_verify, _cmd_verify),
     "fit": (_add_fit, _cmd_fit),
 }
 

@@ -15,8 +15,9 @@ from typing import Any
 #: done: the case or every case of the sweep ran ok, the fit converged
 EXIT_OK = 0
 #: a simulation failed (the reason is printed and kept in its file; a sweep still writes its
-#: dataset), the disk refused a result, the fit stopped without converging, or the command
-#: needs an extra that is not installed (petsc4py and mpi4py, matplotlib: one line names it)
+#: dataset), the disk refused a result, the fit stopped without converging, ``chaints verify``
+#: found a damaged case file, or the command needs an extra that is not installed (petsc4py
+#: and mpi4py, matplotlib: one line names it)
 EXIT_FAILED = 1
 #: bad input: one line names the key, the value and what is allowed (case, study, fit or plot
 #: input, PETSc options, an output folder that cannot be written); nothing ran

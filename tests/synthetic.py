@@ -53,6 +53,7 @@ from chaints.schema.study import Study, StudyFile
 from chaints.store import casefile
 from chaints.store.dataset import build
 from chaints.store.folder import case_attrs, case_path
+from chaints.store.ledger import LedgerWriter
 
 #: small, fast cases: 10 elements, 200 frames per second, 0.55 s (T is about 0.5 s)
 BASE = {"n_elements": 10, "fps": 200.0, "t_end": 0.55}
@@ -88,6 +89,7 @@ class Motion:
         self.whip = whip
         self.peak = math.sqrt(1.09) * (0.5 + tension_peak(case))  # |F_O| / (M g) at T
         self.tension_scale = tension_scale
+        self.digest = ""  # the sha256 of the case file written (write_case)
 
     # -- the tip
     def tip_y(self, t):
@@ -294,7 +296,7 @@ def write_case(
     """Write the case file of ``Motion(case, whip=..., tension_scale=...)``; ``metrics``
     override its own (by name)."""
     m = Motion(case, whip=whip, tension_scale=tension_scale)
-    casefile.write(
+    m.digest = casefile.write(
         path,
         params=case.resolved(),
         arrays=m.arrays(),
@@ -304,7 +306,7 @@ def write_case(
         reason=reason,
         extra_attrs=extra_attrs,
         notes=m.notes(),
-    )
+    ).digest
     return m
 
 
@@ -331,24 +333,30 @@ def sweep(
     combine: str = "product",
     failed: tuple[int, ...] = (),
     missing: tuple[int, ...] = (),
+    records: bool = False,
 ) -> tuple[Study, Path]:
     """A study over ``sweep_keys`` (on :data:`BASE` + ``base``) with synthetic case files,
     and its dataset. Cases by flat index: ``failed`` ones get status "failed" (their
-    metrics stay finite), ``missing`` ones no file."""
+    metrics stay finite), ``missing`` ones no file. With ``records`` each file also gets
+    its ledger record, with its digest, as a sweep's rank writes it."""
     data = {"base": {**BASE, **(base or {})}, "sweep": sweep_keys, "combine": combine}
     study = StudyFile.parse(
         data, base_dir=folder, name=name, text=f"synthetic study {name}\n"
     ).expand()
     study.output.mkdir(parents=True, exist_ok=True)
+    ledger = LedgerWriter(study.output / "records", {"chaints_version": "synthetic"})
     for sc in study.cases:
         if sc.index in missing:
             continue
         bad = sc.index in failed
-        write_case(
-            case_path(study, sc),
-            sc.case,
-            status="failed" if bad else "ok",
-            reason="max_steps 5 reached" if bad else "",
-            extra_attrs=case_attrs(study, sc),
+        status, reason = ("failed", "max_steps 5 reached") if bad else ("ok", "")
+        path = case_path(study, sc)
+        m = write_case(
+            path, sc.case, status=status, reason=reason, extra_attrs=case_attrs(study, sc)
         )
+        if records:
+            solver = {**SOLVER, "t_reached": float(m.time[-1])}
+            series = casefile.series(m.arrays())
+            ledger.add(sc.hash, path, status, reason, m.metrics(), solver, series, m.digest)
+    ledger.flush()
     return study, build(study, history="synthetic")

@@ -25,10 +25,11 @@ def test_velocity_atol_defaults_to_a_floor_and_leaves_the_case_hash_alone():
     assert Case(atol=1e-12, atol_velocity=1e-10).velocity_atol() == 1e-10
     assert Case(atol=1e-12).velocity_atol(atol=1e-6) == 1e-6  # e.g. -ts_atol 1e-6
     # not given: not in the resolved case, so case files of earlier studies keep their
-    # names (the hashes as chaints computed them before the key existed)
+    # names (the hashes as chaints computed them before the key existed: their first 12
+    # digits, the names of chaints 0.2.0)
     assert "atol_velocity" not in Case().resolved()
-    assert case_hash(Case()) == "700ac0682e24"
-    assert case_hash(Case(n=0.5, opening=0.087)) == "24e33a1fb39d"
+    assert case_hash(Case()) == "700ac0682e2424f9"
+    assert case_hash(Case(n=0.5, opening=0.087))[:12] == "24e33a1fb39d"
     given = Case(atol_velocity=1e-7)
     assert given.resolved()["atol_velocity"] == 1e-7
     assert Case(**given.resolved()).resolved() == given.resolved()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import builtins
 import math
 from datetime import datetime
 from pathlib import Path
@@ -249,28 +250,36 @@ def ledger_case(study, sc, writer, n_frames=4, shift=0.0):
     return metrics
 
 
-def test_dataset_from_the_ledger_opens_each_case_file_only_for_its_checksums(product, monkeypatch):
-    """Metrics and series come from the ledger: no reader of a case file runs, and each file
-    is opened once, by the damage check (casefile.damage), which the ledger does not replace."""
+def test_dataset_from_the_ledger_opens_no_case_file(product, monkeypatch):
+    """Metrics and series come from the ledger: no reader of a case file runs, no case file
+    is opened (HDF5 or plain), none is checked (the records are believed; chaints verify
+    reads the files)."""
     s = product
     w = LedgerWriter(s.output / "records", VERSIONS)
     want = {sc.index: ledger_case(s, sc, w, shift=0.25) for sc in s.cases}
     assert len(list((s.output / "records").glob("*.npz"))) == 0  # not flushed yet
     w.flush()
-    for name in ("read_summary", "read_arrays", "complete_summary"):
+    for name in ("read_summary", "read_arrays", "complete_summary", "damage"):
         monkeypatch.setattr(casefile, name, lambda *a, **k: pytest.fail("a case file was read"))
-    opened, checked, damage = [], [], casefile.damage
+    opened = []
 
     class File(h5py.File):  # every HDF5 open, the case files' among them
         def __init__(self, name, *args, **kw):
             opened.append(Path(name))
             super().__init__(name, *args, **kw)
 
+    plain_open = builtins.open
+
+    def open_(name, *args, **kw):  # and every open() of Python's
+        if isinstance(name, (str, Path)):
+            opened.append(Path(name))
+        return plain_open(name, *args, **kw)
+
     monkeypatch.setattr(h5py, "File", File)
-    monkeypatch.setattr(casefile, "damage", lambda p: checked.append(Path(p)) or damage(p))
+    monkeypatch.setattr(builtins, "open", open_)
     ds = xr.open_dataset(build(s, history="h"))
-    files = sorted(case_path(s, sc) for sc in s.cases)
-    assert sorted(checked) == files and sorted(p for p in opened if p in files) == files
+    files = {case_path(s, sc) for sc in s.cases}
+    assert opened and not files & set(opened)  # the ledger's files were opened, no case's
     for sc in s.cases:
         at = dict(n=sc.coords["n"], opening=sc.coords["opening"])
         assert ds.fall_ratio.sel(**at).item() == want[sc.index]["fall_ratio"]  # the ledger's

@@ -24,8 +24,9 @@ from chaints.errors import InputError
 from chaints.schema.case import Case
 from chaints.store import casefile
 from chaints.store.dataset import build
-from chaints.store.folder import Results, case_path, check_output, estimate_bytes
+from chaints.store.folder import Results, case_path, check_output, estimate_bytes, scrub
 from chaints.store.ledger import LedgerWriter
+from chaints.store.readers import open_case
 
 import synthetic
 
@@ -89,8 +90,10 @@ def test_a_damaged_case_file_is_not_done(study):
     assert not results.done(sc) and len(lines) == 1  # said once
 
 
-def test_a_damaged_case_file_outvotes_its_ledger_record(study):
-    """Bit rot keeps size and mtime, so the ledger's record still describes the file."""
+def test_bit_rot_behind_a_ledger_record_is_left_to_the_scrub_and_the_readers(study):
+    """Bit rot keeps size and mtime, so the ledger's record still describes the file: resume
+    believes it without reading the file; the scrub (``chaints verify``) and a reader that
+    opens the file find the damage."""
     w = LedgerWriter(study.output / "records", {})
     for sc in study.cases:
         a = casefile.read_arrays(case_path(study, sc))
@@ -103,10 +106,14 @@ def test_a_damaged_case_file_outvotes_its_ledger_record(study):
     corrupt(case_path(study, sc), "nodes/position", keep_mtime=True)
     lines: list[str] = []
     results = Results(study, warn=lines.append)
-    assert results.entry(sc) is not None  # the record is believed ...
-    assert not results.done(sc)  # ... but the file is damaged
-    assert results.done(study.cases[0])
-    assert lines == [f"chaints: {case_path(study, sc)} is damaged (checksum): recomputing"]
+    assert results.entry(sc) is not None and results.done(sc)  # believed, not read
+    assert results.opened == 0 and lines == []
+    found = scrub(study, study.cases)
+    assert found.damaged == {sc.index: "checksum"} and found.checked == 2
+    assert found.by_digest == 0  # these records keep no digest: the checksums tell
+    with pytest.raises(InputError, match=r"the case file is damaged \(checksum\): chaints verify"):
+        open_case(case_path(study, sc))
+    assert open_case(case_path(study, study.cases[0])) is not None
 
 
 def test_the_dataset_leaves_a_damaged_case_out(study, capsys):

@@ -101,7 +101,7 @@ def test_case_hash_is_sha256_of_resolved_case():
     a = Case.parse({"n": 1})
     b = Case.parse({"n": 1.0, "k_contact": 9.21e5})  # k_contact resolved to k_c: same case
     assert case_hash(a) == case_hash(b)
-    assert case_hash(a) == hashlib.sha256(case_json(a).encode()).hexdigest()[:12]
+    assert case_hash(a) == hashlib.sha256(case_json(a).encode()).hexdigest()[:16]
     assert json.loads(case_json(a)) == a.resolved()
     assert case_hash(Case.parse({"n": 0.5})) != case_hash(a)
 
@@ -290,23 +290,26 @@ def test_shipped_studies_store_what_they_stored_before():
         s = load_study(p)
         if p.stem in DRAWN:  # the folder's definition, whatever this numpy and scipy draw
             s = from_definition(DRAWN[p.stem], output=s.output, text=s.text)
-        stored = [
+        assert all(len(c.hash) == 16 for c in s.cases)
+        stored = [  # the first 12 digits: a case's hash as chaints 0.2.0 named it
             s.definition_json(),
-            [c.hash for c in s.cases],
+            [c.hash[:12] for c in s.cases],
             [c.cost.hex() for c in s.cases],
             [list(c.sweep_index) for c in s.cases],
         ]
         assert hashlib.sha256(json.dumps(stored).encode()).hexdigest()[:16] == STORED[p.stem], p
         again = from_definition(json.loads(s.definition_json()), output=s.output)
-        assert [c.hash for c in again.cases] == stored[1]
-    # the folder a sweep of smoke.yaml wrote before holds these files: it resumes
+        assert [c.hash[:12] for c in again.cases] == stored[1]
+    # the folder a sweep of smoke.yaml wrote with chaints 0.2.0 holds these files: their
+    # names are the first 12 digits of the hashes now, so it resumes (test_bookkeeping.py)
     smoke = load_study(STUDIES / "smoke.yaml")
-    assert [c.filename for c in smoke.cases] == [
+    assert [f"case-{c.hash[:12]}.h5" for c in smoke.cases] == [
         "case-8f054446a105.h5",
         "case-df95941114f7.h5",
         "case-e33f932f91d8.h5",
         "case-e84bdc4f82ff.h5",
     ]
+    assert [c.filename for c in smoke.cases] == [f"case-{c.hash}.h5" for c in smoke.cases]
 
 
 def test_shipped_studies_validate():

@@ -115,7 +115,7 @@ def test_mpi_sweep_dataset(tiny):
     files = case_files(tiny["out"])
     assert sorted(files) == sorted(ds.case_file.values.ravel()) and len(files) == 4
     for f in files:
-        assert re.fullmatch(r"cases/([0-9a-f]{2})/case-\1[0-9a-f]{10}\.h5", f), f
+        assert re.fullmatch(r"cases/([0-9a-f]{2})/case-\1[0-9a-f]{14}\.h5", f), f
     assert not list(tiny["out"].rglob(".*"))
     assert (tiny["out"] / "study.json").is_file() and list(tiny["out"].glob("records/*.npz"))
 

@@ -196,12 +196,13 @@ def run_one(study: Study, sc: StudyCase, rank: int, ledger: LedgerWriter) -> dic
         res = run_case(sc.case, path, extra_attrs=case_attrs(study, sc))
         if res.status == "interrupted":
             return _record(res.status, res.reason, index=sc.index, rank=rank, wall=0.0)
-        status, reason, values, solver, series = (
+        status, reason, values, solver, series, digest = (
             res.status,
             res.reason,
             res.metrics,
             res.solver,
             res.series,
+            res.digest,
         )
     except WriteError as err:  # the disk refused the case file: stop, nothing to record
         interrupt.request(interrupt.WRITE_REFUSED)
@@ -211,8 +212,9 @@ def run_one(study: Study, sc: StudyCase, rank: int, ledger: LedgerWriter) -> dic
             return _record("interrupted", str(err), index=sc.index, rank=rank, wall=0.0)
         status, reason, values, series = "failed", f"{type(err).__name__}: {err}", {}, {}
         solver = {"wall_time": time.perf_counter() - t0}
+        digest = ""
         try:
-            casefile.write(
+            digest = casefile.write(
                 path,
                 params=sc.case.resolved(),
                 arrays={},
@@ -221,11 +223,11 @@ def run_one(study: Study, sc: StudyCase, rank: int, ledger: LedgerWriter) -> dic
                 status=status,
                 reason=reason,
                 extra_attrs={**provenance(), **case_attrs(study, sc)},
-            )
+            ).digest
         except Exception:
             pass
     try:
-        ledger.add(sc.hash, path, status, reason, values, solver, series)
+        ledger.add(sc.hash, path, status, reason, values, solver, series, digest)
     except WriteError as err:  # the case file is on disk (a rerun finds it); the disk is full
         interrupt.request(interrupt.WRITE_REFUSED)
         return _record("unwritten", str(err), index=sc.index, rank=rank, wall=0.0)

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import InputError
 from ..schema.quantities import METRICS, PARAMETERS
 from ..store import casefile
+from ..store.folder import check_intact
 
 #: case-file datasets the figures use
 _CASE_ARRAYS = (
@@ -131,6 +132,7 @@ def load_case(path: str | Path) -> CaseData:
     path = Path(path)
     if kind_of(path) != "case":
         raise InputError(f"{path}: is a sweep dataset; this figure needs case files (.h5)")
+    check_intact(path)  # a damaged file is refused, not drawn
     try:
         summary = casefile.read_summary(path)
         arrays = casefile.read_arrays(path, list(_CASE_ARRAYS))

@@ -36,7 +36,7 @@ and what is allowed (:mod:`chaints.schema.inputs`). Each expanded case is a
 validated :class:`~chaints.schema.case.Case`.
 
 A case is named by a hash of its resolved parameters (:func:`case_hash`),
-so its file ``case-<12 hex>.h5`` does not depend on the study it came from
+so its file ``case-<16 hex>.h5`` does not depend on the study it came from
 nor on its position in the sweep. PETSc command-line options are solver
 options, not parameters, and are not part of the hash.
 """
@@ -115,9 +115,13 @@ def case_json(case: Case) -> str:
     return json.dumps(case.resolved(), sort_keys=True, separators=(",", ":"))
 
 
+#: hex digits of a case hash: a collision among 10^6 cases has odds of about 3e-8
+HASH_DIGITS = 16
+
+
 def case_hash(case: Case) -> str:
-    """First 12 hex digits of the sha256 of :func:`case_json`."""
-    return hashlib.sha256(case_json(case).encode()).hexdigest()[:12]
+    """First 16 hex digits (64 bits) of the sha256 of :func:`case_json` (12 up to chaints 0.2.0)."""
+    return hashlib.sha256(case_json(case).encode()).hexdigest()[:HASH_DIGITS]
 
 
 def estimated_cost(case: Case) -> float:

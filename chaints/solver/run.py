@@ -52,6 +52,9 @@ class CaseResult:
         method.
     path : pathlib.Path or None
         The case file written, None without ``output``.
+    digest : str
+        The sha256 (hex) of the case file's bytes, from its image in memory; empty without
+        ``output``.
     notes : list of str
         The phases the run did not reach (their metrics are NaN).
     series : dict of str to numpy.ndarray
@@ -68,6 +71,7 @@ class CaseResult:
     metrics: dict[str, float]
     solver: dict[str, Any]
     path: Path | None = None
+    digest: str = ""
     notes: list[str] = field(default_factory=list)
     series: dict[str, np.ndarray] = field(default_factory=dict)
     tip: dict[str, np.ndarray] = field(default_factory=dict)
@@ -155,10 +159,10 @@ def run_case(
             last = traceback.extract_tb(err.__traceback__)[-1]
             reason = f"{type(err).__name__}: {err} ({Path(last.filename).name}:{last.lineno})"
     solver["wall_time"] = time.perf_counter() - wall0
-    path = None
+    written = None
     if output is not None:
         attrs = {**ran_with, **(extra_attrs or {})}
-        path = casefile.write(
+        written = casefile.write(
             output,
             params=case.resolved(),
             arrays=arrays,
@@ -176,7 +180,8 @@ def run_case(
         reason=reason,
         metrics=values,
         solver=solver,
-        path=path,
+        path=None if written is None else written.path,
+        digest="" if written is None else written.digest,
         series=casefile.series(arrays) if arrays else {},
         tip={k: arrays[f"tip/{k}"] for k in ("position", "velocity")} | {"t": arrays["t"]}
         if arrays

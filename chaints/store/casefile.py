@@ -28,10 +28,12 @@ they are, and checked as far as their compression allows.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +79,23 @@ _STRING = h5py.string_dtype()
 _LAYOUT_1 = {"t": "time"}  # array paths that layout 1 named differently
 
 
+@dataclass(frozen=True)
+class Written:
+    """A case file :func:`write` wrote: where, and the sha256 of its bytes (hex).
+
+    The digest comes from the image in memory, so it costs no read; the ledger keeps
+    it and ``chaints verify`` compares the file with it (:func:`damage`).
+    """
+
+    path: Path
+    digest: str
+
+
+def digest_of(data: bytes | memoryview) -> str:
+    """The sha256 (hex) of a case file's bytes, as :class:`Written` and the ledger keep it."""
+    return hashlib.sha256(data).hexdigest()
+
+
 def encode_attr(value: Any) -> Any:
     """A value as an HDF5/netCDF attribute: None -> "none", bool -> 0/1, containers -> JSON.
 
@@ -112,7 +131,7 @@ def write(
     effective: Mapping[str, Any] | None = None,
     notes: list[str] | None = None,
     history: str | None = None,
-) -> Path:
+) -> Written:
     """Write one case file, atomically: under its final name only when complete.
 
     The root attribute ``history`` is ``history`` on top of the lines of the file it
@@ -145,8 +164,8 @@ def write(
 
     Returns
     -------
-    pathlib.Path
-        ``path``.
+    Written
+        ``path`` and the sha256 of the bytes written there.
 
     Raises
     ------
@@ -179,7 +198,8 @@ def write(
         mg.attrs["notes"] = "\n".join(notes or [])
         nc.create_group("solver").attrs.update({k: encode_attr(v) for k, v in solver.items()})
         nc.attrs["complete"] = 1
-    return write_bytes(path, buf.getbuffer())
+    image = buf.getbuffer()
+    return Written(write_bytes(path, image), digest_of(image))
 
 
 def stored_history(path: str | Path) -> str | None:
@@ -275,23 +295,29 @@ def complete_summary(path: str | Path) -> dict[str, Any] | None:
     return s if int(s["attrs"].get("complete", 0)) == 1 else None
 
 
-def damage(path: str | Path) -> str | None:
+def damage(path: str | Path, digest: str | None = None) -> str | None:
     """Why the case file at ``path`` cannot be trusted, or None when it is intact.
 
     Verifies the Fletcher-32 checksum of every stored chunk of every array
     against the chunk's bytes as stored (:func:`fletcher32`; no inflating, so
-    a case file of NE = 100 takes milliseconds). Arrays without the checksum
-    (files written before it) cannot be verified and are taken as they are.
+    a case file of NE = 100 takes milliseconds), and with ``digest`` the sha256
+    of the whole file, which covers what Fletcher-32 cannot (the 0-d metrics and
+    parameters, the attributes). Arrays without the checksum (files written
+    before it) cannot be verified and are taken as they are.
 
     Parameters
     ----------
     path
         A case file.
+    digest
+        The sha256 (hex) the file had when written (:class:`Written`, the ledger's
+        record), if known.
 
     Returns
     -------
     str or None
-        ``"checksum"`` when a chunk fails its checksum, ``"incomplete"`` when
+        ``"digest"`` when the file's bytes are not those written, ``"checksum"`` when a
+        chunk fails its checksum, ``"incomplete"`` when
         ``complete`` is not 1, ``"unreadable: ..."`` when HDF5 cannot open the file or its
         structure, ``"missing"`` when it is absent; None when it is intact.
     """
@@ -316,6 +342,8 @@ def damage(path: str | Path) -> str | None:
                 return "unreadable data in /component"
         with open(path, "rb") as fh:
             data = fh.read()
+        if digest and digest_of(data) != digest:
+            return "digest"
         for bit, info in chunks:
             raw = memoryview(data)[info.byte_offset : info.byte_offset + info.size]
             if len(raw) != info.size or (not info.filter_mask & bit and not fletcher32(raw)):

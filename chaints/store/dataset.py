@@ -102,7 +102,9 @@ def dataset_path(study: Study) -> Path:
     return study.output / f"{study.name}.nc"
 
 
-def build(study: Study, *, history: str, path: str | Path | None = None) -> Path:
+def build(
+    study: Study, *, history: str, path: str | Path | None = None, compact: bool = False
+) -> Path:
     """Write the study's dataset from its output folder; returns its path.
 
     Each case comes from the ledger when it holds a record of the case file
@@ -121,6 +123,9 @@ def build(study: Study, *, history: str, path: str | Path | None = None) -> Path
         replaces stay below it.
     path
         Where to write the dataset (default :func:`dataset_path`).
+    compact
+        Then replace the folder's ledger files by one (:meth:`Results.compact`), as
+        ``chaints merge`` does.
 
     Returns
     -------
@@ -143,6 +148,8 @@ def build(study: Study, *, history: str, path: str | Path | None = None) -> Path
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
         coordinates = " ".join(str(k) for k in ds.coords if k not in ds.dims)
         _append_series(tmp, study, results, found, times, coordinates)
+    if compact:
+        results.compact()
     return out
 
 
@@ -449,7 +456,8 @@ def merge(
     """Rebuild the dataset of the study in ``output_dir`` from its records and case files.
 
     What ``chaints merge`` does, after the slices of a job array or to refresh a dataset.
-    Case files of chaints 0.1.0's flat layout are first moved into ``cases/<h>/``.
+    Case files of chaints 0.1.0's flat layout are first moved into ``cases/<h>/``; the
+    ledger is compacted afterwards (one file of the newest records, :meth:`Results.compact`).
 
     Parameters
     ----------
@@ -476,4 +484,4 @@ def merge(
     """
     adopt_flat_layout(output_dir)
     study = read_study(output_dir, study_file)
-    return build(study, history=history), study
+    return build(study, history=history, compact=True), study

@@ -12,12 +12,15 @@ Layout of ``<output>/``:
 
 A case is done when its file is complete and stores exactly this case's
 resolved parameters; failed cases are done too (their reason is in the
-file). :class:`Results` answers that from the ledger where it can, and opens
-the case file where it must; either way it verifies the case file's
-checksums (:func:`chaints.store.casefile.damage`, milliseconds for NE = 100), and
-a damaged file is not done: one line says so and a sweep recomputes it.
-:func:`check_output` tells before any work whether the folder can take the
-study (:func:`estimate_bytes`). Nothing here runs a case.
+file). :class:`Results` answers that from the ledger, without opening the
+case file, while the record describes the file on disk (its size and mtime);
+it opens the case file only where there is no such record, and then verifies
+its checksums (:func:`chaints.store.casefile.damage`): a damaged file is not
+done, one line says so and a sweep recomputes it. Damage the ledger cannot
+see (bit rot that keeps size and mtime) is found by the records' digests:
+``chaints verify`` (:func:`scrub`) and every case file opened to be read
+(:func:`damage_of`). :func:`check_output` tells before any work whether the
+folder can take the study (:func:`estimate_bytes`). Nothing here runs a case.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +40,7 @@ from .._util.paths import check_path_names, existing_ancestor
 from ..errors import InputError
 from ..schema.study import Study, StudyCase, case_json, from_definition, load_study
 from . import casefile
-from .ledger import FOLDER, Entry, Ledger
+from .ledger import FOLDER, SHORT_HASH, Entry, Ledger
 
 STALE_AGE = 120.0  # seconds: a temporary case file untouched this long is a dead writer's
 STUDY_FILE = "study.json"
@@ -115,6 +119,28 @@ def adopt_flat_layout(output: str | Path) -> int:
         dest.parent.mkdir(parents=True, exist_ok=True)
         p.replace(dest)
         moved += 1
+    return moved
+
+
+def adopt_short_hashes(study: Study) -> int:
+    """Rename the case files of ``study`` named by 12-digit hashes (chaints 0.2.0 and before)
+    to their names now (16 digits); how many.
+
+    A rename keeps size and mtime, so the ledger's records of them, filed under the short
+    hashes, still describe them (:meth:`chaints.store.ledger.Ledger.entry`). A file whose
+    name matches no case of the study is left where it is.
+    """
+    cases = study.output / "cases"
+    if not cases.is_dir():
+        return 0
+    short = {sc.hash[:SHORT_HASH]: sc for sc in study.cases}
+    moved = 0
+    for p in cases.glob("*/case-" + "?" * SHORT_HASH + ".h5"):
+        sc = short.get(p.name[5 : 5 + SHORT_HASH])
+        dest = None if sc is None else case_path(study, sc)
+        if dest is not None and not dest.exists():
+            p.rename(dest)
+            moved += 1
     return moved
 
 
@@ -199,11 +225,14 @@ def read_study(output: str | Path, study_file: str | Path | None = None) -> Stud
 class Results:
     """What a study's output folder holds for each case: from the ledger, else the case file.
 
-    With ``verify`` (the default) a case is done only when its case file also
-    passes :func:`chaints.store.casefile.damage`; a damaged one gets one line on
-    ``warn`` (``chaints: <file> is damaged (checksum): recomputing``, the last
-    word ``damaged_action``) and its reason in :attr:`damaged` (by case index).
-    Each case is looked up once: later calls give the first answer.
+    A ledger record that describes the case file on disk is believed without opening
+    the file. A case without one is read from its file; with ``verify`` (the default)
+    that file must also pass :func:`chaints.store.casefile.damage`, else one line goes
+    to ``warn`` (``chaints: <file> is damaged (checksum): recomputing``, the last word
+    ``damaged_action``) and its reason to :attr:`damaged` (by case index). Each case is
+    looked up once: later calls give the first answer. :attr:`opened` counts the case
+    files opened. A folder of chaints 0.2.0 or before has its case files renamed to the
+    16-digit hashes first (:func:`adopt_short_hashes`, :attr:`adopted` of them).
     """
 
     def __init__(
@@ -216,10 +245,15 @@ class Results:
     ) -> None:
         self.study = study
         self.ledger = Ledger(study.output / FOLDER)
+        if not self.ledger.entries or any(len(h) == SHORT_HASH for h in self.ledger.entries):
+            self.adopted = adopt_short_hashes(study)  # a folder of chaints 0.2.0 or before
+        else:
+            self.adopted = 0
         self.verify = verify
         self.damaged_action = damaged_action
         self.warn = warn or _print_err
         self.damaged: dict[int, str] = {}
+        self.opened = 0
         self._found: dict[int, tuple[Entry | None, dict[str, Any] | None]] = {}
 
     def entry(self, sc: StudyCase) -> Entry | None:
@@ -237,16 +271,19 @@ class Results:
         return self._found[sc.index]
 
     def _lookup(self, sc: StudyCase) -> tuple[Entry | None, dict[str, Any] | None]:
-        path = case_path(self.study, sc)
         e = self.entry(sc)
-        found = (e, self.ledger.summary(e)) if e is not None else (None, self._file_summary(sc))
-        if found[1] is None and not path.exists():
+        if e is not None:
+            return e, self.ledger.summary(e)
+        path = case_path(self.study, sc)
+        if not path.exists():
             return None, None
-        if found[1] is not None and not self.verify:
-            return found
+        self.opened += 1
+        summary = self._file_summary(sc)
+        if summary is not None and not self.verify:
+            return None, summary
         reason = casefile.damage(path)
         if reason is None:
-            return found
+            return None, summary
         self.damaged[sc.index] = reason
         self.warn(f"chaints: {path} is damaged ({reason}): {self.damaged_action}")
         return None, None
@@ -262,8 +299,138 @@ class Results:
         return {**s, "versions": s["attrs"]}
 
     def done(self, sc: StudyCase) -> bool:
-        """True when ``sc`` has a complete, intact case file of exactly this case (ok or failed)."""
+        """True when ``sc`` has a complete case file of exactly this case (ok or failed),
+        believed from its ledger record or read and verified."""
         return self.summary(sc) is not None
+
+    def compact(self) -> Path | None:
+        """Compact the ledger (:meth:`chaints.store.ledger.Ledger.compact`): the newest record
+        of every case, filed under its hash now; a record of a file that was replaced since
+        is dropped, and records of cases of no case of this study are kept as they are."""
+        keep: dict[str, Entry] = {}
+        claimed: set[str] = set()
+        for sc in self.study.cases:
+            e = self.entry(sc)
+            if e is not None:
+                keep[sc.hash] = e
+            claimed.update((sc.hash, sc.hash[:SHORT_HASH]))
+        for h, e in self.ledger.entries.items():
+            if h not in claimed:
+                keep[h] = e
+        return self.ledger.compact(keep)
+
+
+@dataclass
+class Scrubbed:
+    """What :func:`scrub` found in the case files of some cases of a study."""
+
+    checked: int = 0  # case files read
+    by_digest: int = 0  # of them, checked against their ledger record's sha256
+    bytes_read: int = 0
+    damaged: dict[int, str] = field(default_factory=dict)  # case index -> reason
+
+
+def scrub(study: Study, cases: Iterable[StudyCase], ledger: Ledger | None = None) -> Scrubbed:
+    """Read the case files of ``cases`` in full and say which are damaged.
+
+    A file with a ledger record that describes it is compared with the record's sha256
+    (and its arrays' checksums); one without is checked by its checksums alone
+    (:func:`chaints.store.casefile.damage`). Cases without a file are not counted.
+
+    Parameters
+    ----------
+    study
+        The study, with its output folder.
+    cases
+        The cases to check (one rank's share of them, for ``chaints verify`` on MPI).
+    ledger
+        The folder's ledger, if already read.
+
+    Returns
+    -------
+    Scrubbed
+        The counts, and the damaged cases with their reasons.
+    """
+    ledger = Ledger(study.output / FOLDER) if ledger is None else ledger
+    out = Scrubbed()
+    for sc in cases:
+        path = case_path(study, sc)
+        try:
+            size = path.stat().st_size
+        except FileNotFoundError:
+            continue
+        e = ledger.entry(sc.hash, path)
+        digest = None if e is None or not e.digest else e.digest
+        out.checked += 1
+        out.by_digest += digest is not None
+        out.bytes_read += size
+        reason = casefile.damage(path, digest)
+        if reason is not None:
+            out.damaged[sc.index] = reason
+    return out
+
+
+def damage_of(path: str | Path) -> str | None:
+    """Why the case file at ``path`` cannot be trusted (:func:`chaints.store.casefile.damage`),
+    against the digest of its ledger record when it lies in a study's output folder.
+
+    For readers that open a case file (``open_case``, ``chaints plot``): the checksums of
+    its arrays, and the sha256 of its bytes, which also covers its metrics and attributes.
+
+    Parameters
+    ----------
+    path
+        A case file, in ``<output>/cases/<h>/`` or anywhere.
+
+    Returns
+    -------
+    str or None
+        The reason (``"digest"``, ``"checksum"``, ...), None when it is intact.
+    """
+    path = Path(path)
+    digest = None
+    output = _output_of(path)
+    if output is not None and (output / FOLDER).is_dir():
+        e = Ledger(output / FOLDER).entry(path.name[5:-3], path)
+        digest = None if e is None else e.digest
+    return casefile.damage(path, digest)
+
+
+def check_intact(path: str | Path) -> None:
+    """Raise :class:`InputError` (one line) when the case file at ``path`` is damaged
+    (:func:`damage_of`); a missing or incomplete file is left to the reader to report.
+
+    Parameters
+    ----------
+    path
+        A case file about to be read.
+
+    Raises
+    ------
+    chaints.errors.InputError
+        The file is damaged: the line names the reason and how to recompute it.
+    """
+    path = Path(path)
+    if not path.exists():
+        return
+    reason = damage_of(path)
+    if reason is None or reason == "incomplete":
+        return
+    output = _output_of(path)
+    fix = (
+        "run the case again"
+        if output is None
+        else f"chaints verify {output} --recompute recomputes it"
+    )
+    raise InputError(f"{path}: the case file is damaged ({reason}): {fix}")
+
+
+def _output_of(path: Path) -> Path | None:
+    """The output folder of a case file at ``<output>/cases/<h>/case-<hash>.h5``, else None."""
+    name = path.name
+    if path.parent.parent.name == "cases" and name.startswith("case-") and name.endswith(".h5"):
+        return path.parent.parent.parent
+    return None
 
 
 def _print_err(line: str) -> None:

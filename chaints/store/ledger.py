@@ -1,19 +1,29 @@
 """The ledger of finished cases: compact records written by the ranks that ran them.
 
 A case file is the full record of one case, but reopening 10^5 of them to
-resume a study, report its status or build its dataset costs many minutes.
-So the rank that ran a case also keeps a compact record of it: status,
-reason, metrics, solver statistics, the tip height and support tension at
-the frames, and the size and modification time of the case file it wrote.
-Each rank flushes its records every :data:`FLUSH_RECORDS` records or
-:data:`FLUSH_SECONDS` seconds to a new file ``<output>/records/*.npz``,
-written atomically and never modified. A record is believed only while the
-case file still has that size and mtime (:meth:`Ledger.entry`): a replaced,
-recomputed or damaged file falls back to the file itself, and a record lost
-with a killed rank costs one file read, never a result. Damage that keeps
-size and mtime (bit rot) is the case file's checksums' to find
-(:class:`chaints.store.folder.Results` verifies them behind every record it believes).
-A ledger file the disk refuses is :class:`chaints._util.atomicfile.WriteError`.
+resume a study, report its status or build its dataset costs many minutes
+(and reads every byte of every file). So the rank that ran a case also keeps
+a compact record of it: status, reason, metrics, solver statistics, the tip
+height and support tension at the frames, the size and modification time of
+the case file it wrote and the sha256 of that file's bytes (computed from its
+image in memory, :class:`chaints.store.casefile.Written`). Each rank flushes
+its records every :data:`FLUSH_RECORDS` records or :data:`FLUSH_SECONDS`
+seconds to a new file ``<output>/records/*.npz``, written atomically and never
+modified; :meth:`Ledger.compact` (``chaints merge``) replaces them by one.
+
+A record is believed while the case file still has its size and mtime
+(:meth:`Ledger.entry`), without opening the file: resume, status and the
+dataset read the ledger only. A replaced, recomputed or damaged-and-rewritten
+file falls back to the file itself, and a record lost with a killed rank
+costs one file read, never a result. Damage that keeps size and mtime (bit
+rot, a swapped file) is what the digest is for: ``chaints verify`` compares
+every file with it, and a case file opened to be read is checked against it
+(:func:`chaints.store.folder.damage_of`). A ledger file the disk refuses is
+:class:`chaints._util.atomicfile.WriteError`.
+
+Layout 2 (``layout = 2``) adds the digest and keeps the versions per record
+(a compacted file holds records of several runs); layout 1 files are read,
+their records without a digest.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import json
 import os
 import socket
 import time
+import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +47,9 @@ FLUSH_RECORDS = 256
 FLUSH_SECONDS = 60.0
 FOLDER = "records"
 SERIES = ("time", "tip_y", "support_tension")  # the per-frame arrays of a record
+LAYOUT = 2
+#: the small arrays of a ledger file, one value per record: read for every record
+_SMALL = ("hash", "status", "reason", "metrics", "stats", "size", "mtime_ns", "written")
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,7 @@ class Entry:
     size: int
     mtime_ns: int
     written: float
+    digest: str  # sha256 of the case file's bytes, "" when the record does not say (layout 1)
 
 
 def file_identity(path: Path) -> tuple[int, int] | None:
@@ -78,8 +93,13 @@ class LedgerWriter:
         metrics: Mapping[str, float],
         solver: Mapping[str, Any],
         series: Mapping[str, np.ndarray],
+        digest: str = "",
     ) -> None:
-        """Record one finished case whose file ``case_file`` is written and final."""
+        """Record one finished case whose file ``case_file`` is written and final.
+
+        ``digest`` is the sha256 of the file's bytes (:class:`chaints.store.casefile.Written`);
+        empty when unknown (the file is then checked by its checksums alone).
+        """
         ident = file_identity(case_file)
         if ident is None:
             return  # nothing on disk to vouch for: the next reader opens the (absent) file
@@ -94,6 +114,8 @@ class LedgerWriter:
                 "size": ident[0],
                 "mtime_ns": ident[1],
                 "written": time.time(),
+                "digest": digest,
+                "version": self.versions,
                 **{k: np.asarray(series.get(k, ()), dtype=float) for k in SERIES},
             }
         )
@@ -106,32 +128,46 @@ class LedgerWriter:
         if not self._rows:
             return None
         rows, self._rows = self._rows, []
-        lengths = np.array([r["time"].size for r in rows])
-        arrays = {
-            "hash": np.array([r["hash"] for r in rows]),
-            "status": np.array([r["status"] for r in rows]),
-            "reason": np.array([r["reason"] for r in rows]),
-            "metric_names": np.array(list(METRICS)),
-            "metrics": np.array([r["metrics"] for r in rows], dtype=float),
-            "stat_names": np.array(list(SOLVER_STATS)),
-            "stats": np.array([r["stats"] for r in rows], dtype=float),
-            "size": np.array([r["size"] for r in rows], dtype=np.int64),
-            "mtime_ns": np.array([r["mtime_ns"] for r in rows], dtype=np.int64),
-            "written": np.array([r["written"] for r in rows]),
-            "offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
-            "versions": np.array(self.versions),
-            **{k: np.concatenate([r[k] for r in rows]) for k in SERIES},
-        }
         path = self.folder / f"{self._prefix}-{self._seq:05d}.npz"
         self._seq += 1
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            # numpy's default, named: the stub would otherwise match **arrays against it
-            np.savez(fh, allow_pickle=True, **arrays)
-        return path
+        return write_records(path, rows)
+
+
+def write_records(path: Path, rows: list[dict[str, Any]]) -> Path:
+    """Write ``rows`` (dicts of :data:`_SMALL`, ``digest``, ``version`` and :data:`SERIES`)
+    as one ledger file of layout 2, atomically."""
+    lengths = np.array([r["time"].size for r in rows])
+    versions = sorted({r["version"] for r in rows})
+    arrays = {
+        "layout": np.array(LAYOUT),
+        "hash": np.array([r["hash"] for r in rows]),
+        "status": np.array([r["status"] for r in rows]),
+        "reason": np.array([r["reason"] for r in rows]),
+        "metric_names": np.array(list(METRICS)),
+        "metrics": np.array([r["metrics"] for r in rows], dtype=float).reshape(len(rows), -1),
+        "stat_names": np.array(list(SOLVER_STATS)),
+        "stats": np.array([r["stats"] for r in rows], dtype=float).reshape(len(rows), -1),
+        "size": np.array([r["size"] for r in rows], dtype=np.int64),
+        "mtime_ns": np.array([r["mtime_ns"] for r in rows], dtype=np.int64),
+        "written": np.array([r["written"] for r in rows]),
+        "digest": np.array([r["digest"] for r in rows], dtype="U64"),
+        "version_table": np.array(versions),
+        "version_index": np.array([versions.index(r["version"]) for r in rows], dtype=np.int32),
+        "offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        **{k: np.concatenate([r[k] for r in rows]) for k in SERIES},
+    }
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        # numpy's default, named: the stub would otherwise match **arrays against it
+        np.savez(fh, allow_pickle=True, **arrays)
+    return path
 
 
 class Ledger:
-    """Every record under ``folder``, indexed by case hash (the newest record of each case)."""
+    """Every record under ``folder``, indexed by case hash (the newest record of each case).
+
+    A case hash of 16 hex digits also finds a record written under its first 12 (the case
+    names of chaints 0.2.0 and before, :func:`chaints.store.folder.adopt_short_hashes`).
+    """
 
     def __init__(self, folder: str | Path) -> None:
         self.folder = Path(folder)
@@ -139,40 +175,34 @@ class Ledger:
         self._small: dict[Path, dict[str, np.ndarray]] = {}
         for chunk in sorted(self.folder.glob("*.npz")):
             try:
-                with np.load(chunk) as z:
-                    small = {
-                        k: z[k]
-                        for k in (
-                            "hash",
-                            "status",
-                            "reason",
-                            "metric_names",
-                            "metrics",
-                            "stat_names",
-                            "stats",
-                            "size",
-                            "mtime_ns",
-                            "written",
-                            "versions",
-                        )
-                    }
-            except (OSError, ValueError, KeyError):
+                small = _read_small(chunk)
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
                 continue  # not a ledger file of ours: the case files still hold everything
             self._small[chunk] = small
-            for row, h in enumerate(small["hash"].tolist()):
+            for row, (h, written) in enumerate(
+                zip(small["hash"].tolist(), small["written"].tolist(), strict=True)
+            ):
                 old = self.entries.get(h)
-                if old is None or small["written"][row] > old.written:
+                if old is None or written > old.written:
                     self.entries[h] = Entry(
                         chunk,
                         row,
                         int(small["size"][row]),
                         int(small["mtime_ns"][row]),
-                        float(small["written"][row]),
+                        written,
+                        str(small["digest"][row]),
                     )
+
+    @property
+    def chunks(self) -> list[Path]:
+        """The ledger files read."""
+        return list(self._small)
 
     def entry(self, case_hash: str, case_file: Path) -> Entry | None:
         """The record of ``case_hash`` if ``case_file`` is still the file it describes."""
         e = self.entries.get(case_hash)
+        if e is None and len(case_hash) > SHORT_HASH:
+            e = self.entries.get(case_hash[:SHORT_HASH])
         if e is None or file_identity(case_file) != (e.size, e.mtime_ns):
             return None
         return e
@@ -187,7 +217,7 @@ class Ledger:
             "reason": str(s["reason"][e.row]),
             "metrics": metrics,
             "solver": solver,
-            "versions": json.loads(str(s["versions"])),
+            "versions": json.loads(str(s["version_table"][s["version_index"][e.row]])),
         }
 
     def series(
@@ -207,3 +237,85 @@ class Ledger:
             for e in group:
                 a, b = off[e.row], off[e.row + 1]
                 yield e, {k: v[a:b] for k, v in data.items()}
+
+    def compact(self, keep: Mapping[str, Entry]) -> Path | None:
+        """Replace the ledger files read by one holding the records ``keep`` (key: the case
+        hash to file them under); returns it (None when there is nothing to keep).
+
+        The new file is written before any old one is removed, and only the files this
+        ledger read are removed: a record a running sweep flushes meanwhile stays.
+        """
+        if len(self._small) == 1:  # compact already, unless records are dropped or renamed
+            (only,) = self._small.values()
+            if only["hash"].tolist() == [h for h, _ in sorted(keep.items(), key=_row)]:
+                return None
+        order = sorted(keep.items(), key=_row)
+        series = dict(self.series([e for _, e in order]))
+        rows = []
+        for h, e in order:
+            s = self._small[e.chunk]
+            rows.append(
+                {
+                    "hash": h,
+                    "status": str(s["status"][e.row]),
+                    "reason": str(s["reason"][e.row]),
+                    "metrics": s["metrics"][e.row],
+                    "stats": s["stats"][e.row],
+                    "size": e.size,
+                    "mtime_ns": e.mtime_ns,
+                    "written": e.written,
+                    "digest": e.digest,
+                    "version": str(s["version_table"][s["version_index"][e.row]]),
+                    **series[e],
+                }
+            )
+        path = None
+        if rows:
+            name = f"compacted-{socket.gethostname()}-{os.getpid()}-{time.time_ns()}.npz"
+            path = write_records(self.folder / name, rows)
+        for chunk in self._small:
+            try:
+                chunk.unlink()
+            except FileNotFoundError:
+                pass  # another merge compacted it first
+        return path
+
+
+SHORT_HASH = 12  # hex digits of the case hashes of chaints 0.2.0 and before
+
+
+def _row(item: tuple[str, Entry]) -> tuple[str, int]:
+    return str(item[1].chunk), item[1].row
+
+
+def _read_small(chunk: Path) -> dict[str, np.ndarray]:
+    """The per-record arrays of one ledger file, as layout 2 has them."""
+    with np.load(chunk) as z:
+        small = {k: z[k] for k in (*_SMALL, "metric_names", "stat_names")}
+        n = small["hash"].size
+        if "layout" in z.files:
+            for k in ("digest", "version_table", "version_index"):
+                small[k] = z[k]
+        else:  # layout 1: no digests, one versions string for the file
+            small["digest"] = np.full(n, "", dtype="U64")
+            small["version_table"] = np.array([str(z["versions"])])
+            small["version_index"] = np.zeros(n, dtype=np.int32)
+    if small["metrics"].shape[1:] != (len(METRICS),) or small["metric_names"].tolist() != list(
+        METRICS
+    ):
+        small["metrics"] = _by_names(small["metrics"], small["metric_names"], list(METRICS), n)
+        small["metric_names"] = np.array(list(METRICS))
+    if small["stat_names"].tolist() != list(SOLVER_STATS):
+        small["stats"] = _by_names(small["stats"], small["stat_names"], list(SOLVER_STATS), n)
+        small["stat_names"] = np.array(list(SOLVER_STATS))
+    return small
+
+
+def _by_names(values: np.ndarray, names: np.ndarray, want: list[str], n: int) -> np.ndarray:
+    """The columns ``want`` of ``values`` (columns ``names``); NaN for a name it lacks."""
+    out = np.full((n, len(want)), np.nan)
+    have = {name: i for i, name in enumerate(names.tolist())}
+    for j, name in enumerate(want):
+        if name in have and values.size:
+            out[:, j] = values[:, have[name]]
+    return out

@@ -17,6 +17,7 @@ from typing import Any
 import xarray as xr
 
 from ..errors import InputError
+from .folder import check_intact
 
 
 def open_study(path: str | Path, promote: str | Iterable[str] = (), **kwargs: Any) -> xr.Dataset:
@@ -58,13 +59,17 @@ def open_study(path: str | Path, promote: str | Iterable[str] = (), **kwargs: An
     return ds.expand_dims(keys) if keys else ds
 
 
-def open_case(path: str | Path, **kwargs: Any) -> xr.DataTree:
+def open_case(path: str | Path, *, verify: bool = True, **kwargs: Any) -> xr.DataTree:
     """The whole case file at ``path`` as a tree of datasets (its groups), lazily.
 
     Parameters
     ----------
     path
         A case file (``chaints run -o``, or ``cases/<h>/case-<hash>.h5`` in a study's folder).
+    verify
+        First read the file in full and check it (:func:`chaints.store.folder.check_intact`:
+        its arrays' checksums, and in a study's folder the sha256 its ledger record keeps),
+        so that a damaged file is refused rather than read.
     **kwargs
         Passed to ``xarray.open_datatree``; the engine is ``h5netcdf`` unless given.
 
@@ -73,5 +78,12 @@ def open_case(path: str | Path, **kwargs: Any) -> xr.DataTree:
     xarray.DataTree
         One node per group of the layout (``tip``, ``nodes``, ``energy``, ``metrics``, ...),
         with the named dimensions ``t``, ``node``, ``element`` and ``component``.
+
+    Raises
+    ------
+    chaints.errors.InputError
+        With ``verify``: the file is damaged.
     """
+    if verify:
+        check_intact(path)
     return xr.open_datatree(path, **{"engine": "h5netcdf", **kwargs})
