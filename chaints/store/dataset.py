@@ -44,7 +44,8 @@ from __future__ import annotations
 import getpass
 import json
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from bisect import bisect_left
+from collections.abc import Iterable, Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, get_args
@@ -60,7 +61,7 @@ from ..schema.case import Case
 from ..schema.quantities import METRICS, PARAMETERS, SOLVER_STATS
 from ..schema.study import Study, StudyCase
 from . import casefile
-from .folder import Results, adopt_flat_layout, case_path, read_study
+from .folder import Results, adopt_flat_layout, case_path, case_relpath, read_study
 from .ledger import Entry
 
 #: versions each case file records (:func:`chaints.solver.run.versions`); the dataset says which ran
@@ -139,10 +140,10 @@ def build(
     """
     out = Path(path) if path is not None else dataset_path(study)
     results = Results(study, damaged_action="left out of the dataset (status missing)")
-    found = {sc.index: results.lookup(sc) for sc in study.cases}
+    found = {sc.index: results.locate(sc) for sc in study.cases}
     times = frame_grid(study)
     history = prepend(history, casefile.stored_history(out))
-    ds = _summary_dataset(study, found, times, history, results.damaged)
+    ds = _summary_dataset(study, results, found, times, history, results.damaged)
     # a refused write (netCDF-C's "HDF error" included) is atomic_path's WriteError
     with atomic_path(out) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=cf_encoding(ds))
@@ -208,30 +209,17 @@ def _file_series(study: Study, sc: StudyCase) -> dict[str, np.ndarray]:
     return casefile.series(casefile.read_arrays(case_path(study, sc), list(casefile.SERIES_ARRAYS)))
 
 
-def _series(
-    study: Study, results: Results, found: dict
-) -> Iterator[tuple[StudyCase, dict[str, np.ndarray]]]:
-    """(study case, its series) of every done case: from case files, then the ledger."""
-    by_entry: dict[Entry, StudyCase] = {}
-    for sc in study.cases:
-        entry, summary = found[sc.index]
-        if entry is not None:
-            by_entry[entry] = sc
-        elif summary is not None:
-            yield sc, _file_series(study, sc)
-    for entry, data in results.ledger.series(list(by_entry)):
-        yield by_entry[entry], data
-
-
 def _summary_dataset(
     study: Study,
-    found: dict,
+    results: Results,
+    found: dict[int, Entry | dict[str, Any] | None],
     times: np.ndarray,
     history: str,
     damaged: dict[int, str] | None = None,
 ) -> xr.Dataset:
-    """Every variable but the time series, with CF attributes; ``damaged``: the reason
-    (by case index) of the cases whose file is damaged."""
+    """Every variable but the time series, with CF attributes; ``found``: what
+    :meth:`Results.locate` says of each case (by index); ``damaged``: the reason (by case
+    index) of the cases whose file is damaged."""
     dims, shape, cases = study.dims, study.shape, study.cases
 
     def grid(fill: object, dtype: type) -> np.ndarray:
@@ -240,23 +228,43 @@ def _summary_dataset(
     data: dict[str, np.ndarray] = {k: grid(np.nan, float) for k in (*METRICS, *SOLVER_STATS)}
     status = grid("missing", object)
     reason = grid("no complete case file", object)
-    files = grid("", object)
     options = grid("", object)
-    for sc in cases:
-        at = _position(study, sc)
-        files[at] = case_path(study, sc).relative_to(study.output).as_posix()
-        s = found[sc.index][1]
+    flat = {name: a.reshape(-1) for name, a in data.items()}  # views: written through
+    flat_status, flat_reason, flat_options = (a.reshape(-1) for a in (status, reason, options))
+    where = _flats(study)
+    flat_files = np.empty(len(cases), dtype=object)
+    flat_files[where] = [case_relpath(sc) for sc in cases]
+    files = flat_files.reshape(shape)
+    entries = [(i, x) for i, sc in enumerate(cases) if isinstance(x := found[sc.index], Entry)]
+    # the ledger's records, a ledger file at a time (no Python per record)
+    got = results.ledger.gather([e for _, e in entries])
+    at = where[[i for i, _ in entries]]
+    flat_status[at], flat_reason[at] = got["status"], got["reason"]
+    for j, k in enumerate(METRICS):
+        flat[k][at] = got["metrics"][:, j]
+    for j, k in enumerate(SOLVER_STATS):
+        flat[k][at] = got["stats"][:, j]
+    versions = {v: json.loads(v) for v in set(got["versions"].tolist())}
+    options_of = {v: _command_line(d.get("petsc_options")) for v, d in versions.items()}
+    flat_options[at] = [options_of[v] for v in got["versions"].tolist()]
+    # the case files read (cases without a record), and the damaged ones
+    summaries = list(versions.values())
+    for i, sc in enumerate(cases):
+        s = found[sc.index]
+        if isinstance(s, Entry):
+            continue
         if s is None:
             if damaged and sc.index in damaged:
-                reason[at] = f"damaged case file ({damaged[sc.index]})"
+                flat_reason[where[i]] = f"damaged case file ({damaged[sc.index]})"
             continue
-        status[at], reason[at] = s["status"], s["reason"]
-        options[at] = _command_line(s["versions"].get("petsc_options"))
+        flat_status[where[i]], flat_reason[where[i]] = s["status"], s["reason"]
+        flat_options[where[i]] = _command_line(s["versions"].get("petsc_options"))
+        summaries.append(s["versions"])
         for k in METRICS:
-            data[k][at] = s["metrics"].get(k, math.nan)
+            flat[k][where[i]] = s["metrics"].get(k, math.nan)
         for k in SOLVER_STATS:  # absent from older records and case files: NaN
             v = s["solver"].get(k)
-            data[k][at] = float(v) if isinstance(v, (int, float)) else math.nan
+            flat[k][where[i]] = float(v) if isinstance(v, (int, float)) else math.nan
 
     coords: dict[str, Any] = {}
     for key, values in study.sweep.items():
@@ -311,7 +319,7 @@ def _summary_dataset(
         "source": f"chaints {__version__}",
         "references": casefile.REFERENCES,
         "comment": PADDING,
-        **_versions(s for _, s in found.values()),
+        **_versions(summaries),
         "study_name": study.name,
         "combine": study.combine,
         "study": study.text,
@@ -391,13 +399,13 @@ def metadata(study: Study) -> dict[str, str]:
     return {**defaults, **study.metadata}
 
 
-def _versions(summaries: Iterable[Mapping[str, Any] | None]) -> dict[str, str]:
-    """Each of :data:`VERSION_KEYS` over the cases ("; "-joined when they differ)."""
+def _versions(versions: Iterable[Mapping[str, Any]]) -> dict[str, str]:
+    """Each of :data:`VERSION_KEYS` over the cases' versions ("; "-joined when they differ)."""
     seen: dict[str, set[str]] = {k: set() for k in VERSION_KEYS}
-    for s in summaries:
+    for v in versions:
         for k in VERSION_KEYS:
-            if s is not None and s["versions"].get(k) is not None:
-                seen[k].add(str(s["versions"][k]))
+            if v.get(k) is not None:
+                seen[k].add(str(v[k]))
     return {k: "; ".join(sorted(v)) or "unknown" for k, v in seen.items()}
 
 
@@ -409,19 +417,22 @@ def _append_series(
     times: np.ndarray,
     coordinates: str,
 ) -> None:
-    """Add ``tip_y`` and ``support_tension``, streamed from the ledger and the case files.
+    """Add ``tip_y`` and ``support_tension``, from the ledger and the case files.
 
-    Each case's frames go to the grid times they equal exactly (:func:`frame_grid`).
+    Each case's frames go to the grid times they equal exactly (:func:`frame_grid`). The
+    arrays are chunked :data:`CASE_CHUNK` cases at a time and written a block of cases at
+    a time (at most :data:`SERIES_BYTES` in memory): one compressed chunk per
+    :data:`CASE_CHUNK` cases, not one per case, which made the dataset ten times slower.
     """
+    shape = study.shape
     with netCDF4.Dataset(tmp, "a") as nc:
-        dims = (*study.dims, "t")
-        chunks = [1] * len(study.dims) + [len(times)]
+        chunks = [1] * (len(shape) - 1) + [min(CASE_CHUNK, shape[-1]), len(times)]
         var = {}
         for name, (units, long_name) in SERIES.items():
             v = nc.createVariable(
                 name,
                 "f8",
-                dims,
+                (*study.dims, "t"),
                 fill_value=np.nan,
                 zlib=True,
                 complevel=4,
@@ -432,22 +443,105 @@ def _append_series(
             if coordinates:  # the scalar parameters apply to the series too (CF 5.7)
                 v.coordinates = coordinates
             var[name] = v
-        for sc, data in _series(study, results, found):
-            t = data["time"]
-            if not t.size:
-                continue
-            pos = np.searchsorted(times, t)
-            if pos[-1] >= len(times) or not np.array_equal(times[pos], t):
-                raise ValueError(
-                    f"{case_path(study, sc)}: frame times are not k / fps up to t_end "
-                    f"(fps {sc.case.fps!r}, t_end {sc.case.t_end!r})"
-                )
-            at = _position(study, sc)
-            for name in SERIES:
-                if name in data:
-                    row = np.full(len(times), np.nan)
-                    row[pos] = data[name]
-                    var[name][at] = row
+        where = _flats(study).tolist()
+        done = sorted(
+            (where[i], sc) for i, sc in enumerate(study.cases) if found[sc.index] is not None
+        )
+        per_block = max(1, SERIES_BYTES // (8 * len(times) * len(SERIES)))
+        per_block = max(CASE_CHUNK, per_block - per_block % CASE_CHUNK)
+        flats = [f for f, _ in done]
+        for first in range(0, math.prod(shape), per_block):
+            a, b = bisect_left(flats, first), bisect_left(flats, first + per_block)
+            block = done[a:b]
+            if block:
+                size = min(per_block, math.prod(shape) - first)
+                rows = _series_block(study, results, found, times, block, first, size)
+                for name in SERIES:
+                    _write_flat(var[name], shape, first, rows[name])
+
+
+#: cases per chunk of the dataset's series (along the last dimension of the cases)
+CASE_CHUNK = 64
+#: bytes of series a dataset build holds in memory
+SERIES_BYTES = 256 * 2**20
+
+
+def _flats(study: Study) -> np.ndarray:
+    """Each case's position in the dataset's arrays, flattened (C order), in case order."""
+    if study.combine != "product":
+        return np.arange(len(study.cases), dtype=np.int64)
+    index = np.array([sc.sweep_index for sc in study.cases], dtype=np.int64).reshape(
+        len(study.cases), len(study.shape)
+    )
+    return np.ravel_multi_index(tuple(index.T), study.shape).astype(np.int64)
+
+
+def _series_block(
+    study: Study,
+    results: Results,
+    found: dict,
+    times: np.ndarray,
+    block: list[tuple[int, StudyCase]],
+    first: int,
+    size: int,
+) -> dict[str, np.ndarray]:
+    """The series of the cases at flat positions ``first .. first + size`` (``block``: the
+    done ones), NaN where a case has no frame: from the ledger, a file at a time, and from
+    the case files of the cases it has no record of."""
+    rows = {name: np.full((size, len(times)), np.nan) for name in SERIES}
+    by_entry = [(f, sc, found[sc.index]) for f, sc in block if isinstance(found[sc.index], Entry)]
+    for f, sc in block:
+        if not isinstance(found[sc.index], Entry):
+            data = _file_series(study, sc)
+            if data["time"].size:
+                pos = _grid_index(study, times, data["time"], [sc], [data["time"].size])
+                for name in SERIES:
+                    if name in data:
+                        rows[name][f - first, pos] = data[name]
+    entries = [e for _, _, e in by_entry]
+    for which, lengths, data in results.ledger.gather_series(entries):
+        if not lengths.sum():
+            continue
+        cases = [by_entry[i][1] for i in which]
+        pos = _grid_index(study, times, data["time"], cases, lengths)
+        at = np.repeat(np.array([by_entry[i][0] for i in which]) - first, lengths)
+        for name in SERIES:
+            rows[name][at, pos] = data[name]
+    return rows
+
+
+def _grid_index(
+    study: Study,
+    times: np.ndarray,
+    t: np.ndarray,
+    cases: list[StudyCase],
+    lengths: Iterable[int],
+) -> np.ndarray:
+    """Where the frame times ``t`` (of ``cases``, ``lengths`` each) are in ``times``;
+    ValueError naming the first case whose times are not on the grid."""
+    pos = np.searchsorted(times, t)
+    bad = pos >= len(times)
+    bad[~bad] = times[pos[~bad]] != t[~bad]
+    if bad.any():
+        owner = np.repeat(np.arange(len(cases)), np.asarray(list(lengths)))
+        sc = cases[int(owner[np.argmax(bad)])]
+        raise ValueError(
+            f"{case_path(study, sc)}: frame times are not k / fps up to t_end "
+            f"(fps {sc.case.fps!r}, t_end {sc.case.t_end!r})"
+        )
+    return pos
+
+
+def _write_flat(var: Any, shape: tuple[int, ...], first: int, rows: np.ndarray) -> None:
+    """Write ``rows`` (one per case, flat positions ``first ..``) into ``var``: one slab per
+    run of cases that share their leading indices."""
+    last, i, end = shape[-1], first, first + len(rows)
+    while i < end:
+        lead, j = divmod(i, last)
+        k = min(last - j, end - i)
+        head = tuple(int(h) for h in np.unravel_index(lead, shape[:-1])) if len(shape) > 1 else ()
+        var[head + (slice(j, j + k), slice(None))] = rows[i - first : i - first + k]
+        i += k
 
 
 def merge(

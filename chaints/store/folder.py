@@ -103,7 +103,12 @@ def _size(n: float) -> str:
 
 def case_path(study: Study, sc: StudyCase) -> Path:
     """Where the case file of ``sc`` lives."""
-    return study.output / "cases" / sc.hash[:2] / sc.filename
+    return study.output / case_relpath(sc)
+
+
+def case_relpath(sc: StudyCase) -> str:
+    """:func:`case_path` relative to the output folder, ``cases/<h>/case-<hash>.h5``."""
+    return f"cases/{sc.hash[:2]}/{sc.filename}"
 
 
 def case_files(output: str | Path) -> list[Path]:
@@ -244,6 +249,7 @@ class Results:
         warn: Callable[[str], None] | None = None,
     ) -> None:
         self.study = study
+        self._root = str(study.output)
         self.ledger = Ledger(study.output / FOLDER)
         if not self.ledger.entries or any(len(h) == SHORT_HASH for h in self.ledger.entries):
             self.adopted = adopt_short_hashes(study)  # a folder of chaints 0.2.0 or before
@@ -254,11 +260,22 @@ class Results:
         self.warn = warn or _print_err
         self.damaged: dict[int, str] = {}
         self.opened = 0
-        self._found: dict[int, tuple[Entry | None, dict[str, Any] | None]] = {}
+        self._found: dict[int, Entry | dict[str, Any] | None] = {}
 
     def entry(self, sc: StudyCase) -> Entry | None:
         """The ledger's record of ``sc`` when it still describes the case file on disk."""
-        return self.ledger.entry(sc.hash, case_path(self.study, sc))
+        # a string, not a Path: at 10^5 cases pathlib's joins cost more than the stat
+        return self.ledger.entry(sc.hash, f"{self._root}/{case_relpath(sc)}")
+
+    def locate(self, sc: StudyCase) -> Entry | dict[str, Any] | None:
+        """Where ``sc``'s result is: its ledger record (believed), the summary read from its
+        verified case file (status, reason, metrics, solver statistics, versions), or None
+        when it is not done (its file damaged included). Without building a summary from a
+        record: the dataset gathers those a ledger file at a time.
+        """
+        if sc.index not in self._found:
+            self._found[sc.index] = self._locate(sc)
+        return self._found[sc.index]
 
     def lookup(self, sc: StudyCase) -> tuple[Entry | None, dict[str, Any] | None]:
         """(ledger entry or None, summary or None): where ``sc``'s result is, and what it says.
@@ -266,27 +283,28 @@ class Results:
         The summary has status, reason, metrics, solver statistics and versions;
         None when the case is not done (its file damaged included).
         """
-        if sc.index not in self._found:
-            self._found[sc.index] = self._lookup(sc)
-        return self._found[sc.index]
+        found = self.locate(sc)
+        if isinstance(found, Entry):
+            return found, self.ledger.summary(found)
+        return None, found
 
-    def _lookup(self, sc: StudyCase) -> tuple[Entry | None, dict[str, Any] | None]:
+    def _locate(self, sc: StudyCase) -> Entry | dict[str, Any] | None:
         e = self.entry(sc)
         if e is not None:
-            return e, self.ledger.summary(e)
+            return e
         path = case_path(self.study, sc)
         if not path.exists():
-            return None, None
+            return None
         self.opened += 1
         summary = self._file_summary(sc)
         if summary is not None and not self.verify:
-            return None, summary
+            return summary
         reason = casefile.damage(path)
         if reason is None:
-            return None, summary
+            return summary
         self.damaged[sc.index] = reason
         self.warn(f"chaints: {path} is damaged ({reason}): {self.damaged_action}")
-        return None, None
+        return None
 
     def summary(self, sc: StudyCase) -> dict[str, Any] | None:
         """What :meth:`lookup` says of ``sc`` (None when it is not done)."""

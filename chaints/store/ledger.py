@@ -64,10 +64,10 @@ class Entry:
     digest: str  # sha256 of the case file's bytes, "" when the record does not say (layout 1)
 
 
-def file_identity(path: Path) -> tuple[int, int] | None:
+def file_identity(path: str | Path) -> tuple[int, int] | None:
     """(size, mtime_ns) of ``path``, or None when it does not exist."""
     try:
-        st = path.stat()
+        st = os.stat(path)
     except FileNotFoundError:
         return None
     return st.st_size, st.st_mtime_ns
@@ -198,7 +198,7 @@ class Ledger:
         """The ledger files read."""
         return list(self._small)
 
-    def entry(self, case_hash: str, case_file: Path) -> Entry | None:
+    def entry(self, case_hash: str, case_file: str | Path) -> Entry | None:
         """The record of ``case_hash`` if ``case_file`` is still the file it describes."""
         e = self.entries.get(case_hash)
         if e is None and len(case_hash) > SHORT_HASH:
@@ -237,6 +237,53 @@ class Ledger:
             for e in group:
                 a, b = off[e.row], off[e.row + 1]
                 yield e, {k: v[a:b] for k, v in data.items()}
+
+    def gather(self, entries: list[Entry]) -> dict[str, np.ndarray]:
+        """The records of ``entries`` as arrays, in their order: ``status``, ``reason``,
+        ``metrics`` (records x :data:`~chaints.schema.quantities.METRICS`), ``stats``
+        (x :data:`~chaints.schema.quantities.SOLVER_STATS`) and ``versions`` (the JSON
+        text of each record's versions); gathered a ledger file at a time.
+        """
+        n = len(entries)
+        out = {
+            "status": np.empty(n, dtype=object),
+            "reason": np.empty(n, dtype=object),
+            "metrics": np.full((n, len(METRICS)), np.nan),
+            "stats": np.full((n, len(SOLVER_STATS)), np.nan),
+            "versions": np.empty(n, dtype=object),
+        }
+        by_chunk: dict[Path, list[int]] = {}
+        for i, e in enumerate(entries):
+            by_chunk.setdefault(e.chunk, []).append(i)
+        for chunk, which in by_chunk.items():
+            s = self._small[chunk]
+            rows = np.array([entries[i].row for i in which], dtype=np.int64)
+            for k in ("status", "reason", "metrics", "stats"):
+                out[k][which] = s[k][rows]
+            out["versions"][which] = s["version_table"][s["version_index"][rows]]
+        return out
+
+    def gather_series(
+        self, entries: list[Entry], fields: tuple[str, ...] = SERIES
+    ) -> Iterator[tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]]:
+        """The series of ``entries`` a ledger file at a time, concatenated: for each file,
+        (which of ``entries``, by position in the list; their lengths; {field: values}).
+
+        The vectorised form of :meth:`series`, for the dataset: no Python per record.
+        """
+        by_chunk: dict[Path, list[int]] = {}
+        for i, e in enumerate(entries):
+            by_chunk.setdefault(e.chunk, []).append(i)
+        for chunk, which in by_chunk.items():
+            rows = np.array([entries[i].row for i in which], dtype=np.int64)
+            with np.load(chunk) as z:
+                off = z["offsets"]
+                data = {k: z[k] for k in fields}
+            start, lengths = off[rows], off[rows + 1] - off[rows]
+            # the values of record r are off[r] .. off[r + 1]: one index array for them all
+            first = np.cumsum(lengths) - lengths
+            idx = np.repeat(start - first, lengths) + np.arange(int(lengths.sum()))
+            yield np.array(which), lengths, {k: v[idx] for k, v in data.items()}
 
     def compact(self, keep: Mapping[str, Entry]) -> Path | None:
         """Replace the ledger files read by one holding the records ``keep`` (key: the case

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
 
+from ..schema.quantities import SOLVER_STATS
 from ..schema.study import Study, seconds_per_cost
 from .folder import Results
+from .ledger import Entry
 
 
 @dataclass
@@ -49,26 +52,30 @@ def study_status(study: Study, max_failures: int = 20) -> StudyStatus:
         The counts, the core-hours spent and left, and the first failures.
     """
     results = Results(study, damaged_action="not counted as done")
-    ok = failed = 0
-    done_seconds = 0.0
-    samples: list[tuple[float, float]] = []
-    remaining = []
-    failures: list[dict[str, str]] = []
-    for sc in study.cases:
-        s = results.summary(sc)
-        if s is None:
-            remaining.append(sc)
-            continue
-        wall = float(s["solver"].get("wall_time", math.nan))
-        if math.isfinite(wall):
-            done_seconds += wall
-            samples.append((sc.cost, wall))
-        if s["status"] == "ok":
-            ok += 1
-        else:
-            failed += 1
-            if len(failures) < max_failures:
-                failures.append({"case": sc.label(), "reason": s["reason"]})
+    found = [results.locate(sc) for sc in study.cases]
+    entries = [(sc, x) for sc, x in zip(study.cases, found, strict=True) if isinstance(x, Entry)]
+    # the ledger's records as arrays, one read of each ledger file ...
+    got = results.ledger.gather([e for _, e in entries])
+    wall = got["stats"][:, list(SOLVER_STATS).index("wall_time")]
+    done = [
+        (sc, str(st), str(why), w)
+        for (sc, _), st, why, w in zip(
+            entries, got["status"].tolist(), got["reason"].tolist(), wall.tolist(), strict=True
+        )
+    ]
+    # ... and the summaries of the case files read
+    for sc, s in zip(study.cases, found, strict=True):
+        if isinstance(s, dict):
+            w = s["solver"].get("wall_time", math.nan)
+            done.append((sc, str(s["status"]), str(s["reason"]), float(w)))
+    done.sort(key=lambda d: d[0].index)
+    remaining = [sc for sc, s in zip(study.cases, found, strict=True) if s is None]
+    ok = sum(d[1] == "ok" for d in done)
+    failed = len(done) - ok
+    samples = [(sc.cost, w) for sc, _, _, w in done if math.isfinite(w)]
+    done_seconds = sum(w for _, w in samples)
+    bad = ((sc, why) for sc, st, why, _ in done if st != "ok")
+    failures = [{"case": sc.label(), "reason": why} for sc, why in islice(bad, max_failures)]
     rate = seconds_per_cost(samples)
     return StudyStatus(
         study=study.name,
