@@ -448,8 +448,9 @@ class SweepRun:
         """Plan, execute, tally: the whole sweep on this rank (collective)."""
         group = self.group
         group.stopped_line = self.stopped_line
-        group.warm_up()
         self.plan()
+        if self.todo:  # a resume with nothing to run needs no kernel (every rank knows todo)
+            group.warm_up()
         t0 = time.perf_counter()
         ledger_refused = self.execute()
         if group.stopped:  # every rank's ledger is flushed; the line is stopped_line's
@@ -648,8 +649,10 @@ class SweepRun:
         line = self.history or history_line(
             note=f"{ran}, {result.skipped} done before" if result.skipped else ran
         )
+        # nothing ran: the folder is as the plan read it, and its Results still hold
+        known = self.results if result.ran == 0 else None
         try:
-            result.dataset = build(self.study, history=line)
+            result.dataset = build(self.study, history=line, results=known)
         except WriteError as err:
             return f"{err}; every case file is kept: free space and run chaints merge"
         result.dataset_wall = time.perf_counter() - t0

@@ -104,7 +104,12 @@ def dataset_path(study: Study) -> Path:
 
 
 def build(
-    study: Study, *, history: str, path: str | Path | None = None, compact: bool = False
+    study: Study,
+    *,
+    history: str,
+    path: str | Path | None = None,
+    compact: bool = False,
+    results: Results | None = None,
 ) -> Path:
     """Write the study's dataset from its output folder; returns its path.
 
@@ -127,6 +132,9 @@ def build(
     compact
         Then replace the folder's ledger files by one (:meth:`Results.compact`), as
         ``chaints merge`` does.
+    results
+        The folder's :class:`Results`, when the caller has read them and nothing changed
+        since (a resume that ran nothing); default: read now.
 
     Returns
     -------
@@ -139,7 +147,8 @@ def build(
         The disk refused the dataset.
     """
     out = Path(path) if path is not None else dataset_path(study)
-    results = Results(study, damaged_action="left out of the dataset (status missing)")
+    if results is None:
+        results = Results(study, damaged_action="left out of the dataset (status missing)")
     found = {sc.index: results.locate(sc) for sc in study.cases}
     times = frame_grid(study)
     history = prepend(history, casefile.stored_history(out))
