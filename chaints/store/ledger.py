@@ -150,7 +150,8 @@ def write_records(path: Path, rows: list[dict[str, Any]]) -> Path:
         "size": np.array([r["size"] for r in rows], dtype=np.int64),
         "mtime_ns": np.array([r["mtime_ns"] for r in rows], dtype=np.int64),
         "written": np.array([r["written"] for r in rows]),
-        "digest": np.array([r["digest"] for r in rows], dtype="U64"),
+        # ASCII bytes: a quarter of the unicode array, which every reader of the ledger loads
+        "digest": np.array([r["digest"].encode() for r in rows], dtype="S64"),
         "version_table": np.array(versions),
         "version_index": np.array([versions.index(r["version"]) for r in rows], dtype=np.int32),
         "offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
@@ -179,19 +180,14 @@ class Ledger:
             except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
                 continue  # not a ledger file of ours: the case files still hold everything
             self._small[chunk] = small
-            for row, (h, written) in enumerate(
-                zip(small["hash"].tolist(), small["written"].tolist(), strict=True)
-            ):
+            columns = zip(
+                *(small[k].tolist() for k in ("hash", "written", "size", "mtime_ns", "digest")),
+                strict=True,
+            )
+            for row, (h, written, size, mtime_ns, digest) in enumerate(columns):
                 old = self.entries.get(h)
                 if old is None or written > old.written:
-                    self.entries[h] = Entry(
-                        chunk,
-                        row,
-                        int(small["size"][row]),
-                        int(small["mtime_ns"][row]),
-                        written,
-                        str(small["digest"][row]),
-                    )
+                    self.entries[h] = Entry(chunk, row, size, mtime_ns, written, _text(digest))
 
     @property
     def chunks(self) -> list[Path]:
@@ -331,6 +327,11 @@ class Ledger:
 SHORT_HASH = 12  # hex digits of the case hashes of chaints 0.2.0 and before
 
 
+def _text(value: bytes | str) -> str:
+    """A digest as stored (bytes; text in files this code wrote before it kept bytes)."""
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
 def _row(item: tuple[str, Entry]) -> tuple[str, int]:
     return str(item[1].chunk), item[1].row
 
@@ -344,7 +345,7 @@ def _read_small(chunk: Path) -> dict[str, np.ndarray]:
             for k in ("digest", "version_table", "version_index"):
                 small[k] = z[k]
         else:  # layout 1: no digests, one versions string for the file
-            small["digest"] = np.full(n, "", dtype="U64")
+            small["digest"] = np.full(n, b"", dtype="S64")
             small["version_table"] = np.array([str(z["versions"])])
             small["version_index"] = np.zeros(n, dtype=np.int32)
     if small["metrics"].shape[1:] != (len(METRICS),) or small["metric_names"].tolist() != list(
