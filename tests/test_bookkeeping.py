@@ -192,14 +192,14 @@ def test_merge_compacts_the_ledger_and_keeps_every_newest_record(tmp_path, monke
 def test_compaction_leaves_a_ledger_file_written_meanwhile(folder):
     records = folder.output / "records"
     (only,) = records.glob("*.npz")
-    assert Results(folder).compact() is None and only.exists()  # compact already: left alone
+    assert Results(folder).compact() == [] and only.exists()  # compact already: left alone
     led = Ledger(records)
     late = LedgerWriter(records, {})
     late.add("fedcba9876543210", case_path(folder, folder.cases[0]), "ok", "", {}, {}, {})
     written = late.flush()  # a rank of a running sweep flushes after the merge read the ledger
     new = led.compact({h: e for h, e in led.entries.items() if h != folder.cases[0].hash})
     assert not only.exists() and written.exists()
-    assert sorted(records.glob("*.npz")) == sorted([new, written])
+    assert sorted(records.glob("*.npz")) == sorted([*new, written])
     entries = Ledger(records).entries
     assert "fedcba9876543210" in entries and folder.cases[0].hash not in entries
     assert len(entries) == 6
@@ -258,3 +258,27 @@ def test_verify_recompute_replaces_a_damaged_case(tmp_path):
     assert 1.07e206 not in ds.t_fall.values and (ds.status.values == "ok").all()
     clean = chaints("verify", out)
     assert clean.returncode == 0 and clean.stdout.splitlines()[-1] == "no damaged case file"
+
+
+def test_a_compacted_ledger_is_cut_into_files_of_bounded_series(folder, monkeypatch):
+    from chaints.store import ledger
+
+    want = xr.load_dataset(build(folder, history="h"))
+    frames = [
+        len(casefile.read_arrays(case_path(folder, sc), ["t"])["t"]) for sc in folder.cases
+    ]
+    monkeypatch.setattr(ledger, "COMPACT_FRAMES", frames[0] + frames[1])
+    sc = folder.cases[0]  # a second ledger file: a newer record of case 0, as a rerun writes
+    path = case_path(folder, sc)
+    s = casefile.read_summary(path)
+    again = LedgerWriter(folder.output / "records", {"chaints_version": "synthetic"})
+    series = casefile.series(casefile.read_arrays(path))
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    again.add(sc.hash, path, "ok", "", s["metrics"], s["solver"], series, digest)
+    again.flush()
+    merge(folder.output, history="merge")
+    files = sorted((folder.output / "records").glob("compacted-*.npz"))
+    assert len(files) == 3 and len(list((folder.output / "records").glob("*.npz"))) == 3
+    got = xr.load_dataset(build(folder, history="h"))
+    for k in ("fall_ratio", "status", "reason", "steps", "tip_y", "support_tension"):
+        assert got[k].equals(want[k]), k

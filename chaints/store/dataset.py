@@ -299,7 +299,7 @@ def _summary_dataset(
         if key in study.sweep:
             continue
         vals = [r.get(key) for r in resolved]
-        if all(v == vals[0] for v in vals):
+        if vals.count(vals[0]) == len(vals):  # (count compares in C: 10^5 cases)
             coords[key] = xr.Variable((), _parameter_value(vals[0]), parameter_attrs(key))
         else:  # follows a swept key (k_contact defaults to k_c)
             arr = np.empty(shape, dtype=object)
@@ -456,8 +456,11 @@ def _append_series(
         done = sorted(
             (where[i], sc) for i, sc in enumerate(study.cases) if found[sc.index] is not None
         )
+        # blocks of whole rows of the trailing dimensions (one slab a write) when they fit
+        row = math.prod(shape[1:])
         per_block = max(1, SERIES_BYTES // (8 * len(times) * len(SERIES)))
-        per_block = max(CASE_CHUNK, per_block - per_block % CASE_CHUNK)
+        unit = row if row <= per_block else CASE_CHUNK
+        per_block = max(unit, per_block - per_block % unit)
         flats = [f for f, _ in done]
         for first in range(0, math.prod(shape), per_block):
             a, b = bisect_left(flats, first), bisect_left(flats, first + per_block)
@@ -542,8 +545,14 @@ def _grid_index(
 
 
 def _write_flat(var: Any, shape: tuple[int, ...], first: int, rows: np.ndarray) -> None:
-    """Write ``rows`` (one per case, flat positions ``first ..``) into ``var``: one slab per
-    run of cases that share their leading indices."""
+    """Write ``rows`` (one per case, flat positions ``first ..``) into ``var``: one slab when
+    they are whole rows of the trailing dimensions, else one per run of cases that share
+    their leading indices."""
+    row = math.prod(shape[1:])
+    if first % row == 0 and len(rows) % row == 0:
+        lead = first // row
+        var[lead : lead + len(rows) // row] = rows.reshape(-1, *shape[1:], rows.shape[-1])
+        return
     last, i, end = shape[-1], first, first + len(rows)
     while i < end:
         lead, j = divmod(i, last)

@@ -321,7 +321,7 @@ class Results:
         believed from its ledger record or read and verified."""
         return self.summary(sc) is not None
 
-    def compact(self) -> Path | None:
+    def compact(self) -> list[Path]:
         """Compact the ledger (:meth:`chaints.store.ledger.Ledger.compact`): the newest record
         of every case, filed under its hash now; a record of a file that was replaced since
         is dropped, and records of cases of no case of this study are kept as they are."""

@@ -136,26 +136,47 @@ class LedgerWriter:
 def write_records(path: Path, rows: list[dict[str, Any]]) -> Path:
     """Write ``rows`` (dicts of :data:`_SMALL`, ``digest``, ``version`` and :data:`SERIES`)
     as one ledger file of layout 2, atomically."""
-    lengths = np.array([r["time"].size for r in rows])
-    versions = sorted({r["version"] for r in rows})
+    columns = {
+        k: [r[k] for r in rows]
+        for k in ("hash", "status", "reason", "size", "mtime_ns", "written", "digest")
+    }
+    return write_columns(
+        path,
+        {
+            **columns,
+            "metrics": np.array([r["metrics"] for r in rows], dtype=float),
+            "stats": np.array([r["stats"] for r in rows], dtype=float),
+            "versions": [r["version"] for r in rows],
+            "lengths": [r["time"].size for r in rows],
+            **{k: np.concatenate([r[k] for r in rows]) for k in SERIES},
+        },
+    )
+
+
+def write_columns(path: Path, c: Mapping[str, Any]) -> Path:
+    """Write records given by column (``hash`` ... ``digest`` as in :data:`_SMALL`, ``metrics``
+    and ``stats`` as 2-d arrays, ``versions`` the JSON text of each, ``lengths`` of their
+    series and the :data:`SERIES` concatenated) as one ledger file of layout 2, atomically."""
+    n = len(c["hash"])
+    versions, index = np.unique(np.array(c["versions"], dtype=str), return_inverse=True)
     arrays = {
         "layout": np.array(LAYOUT),
-        "hash": np.array([r["hash"] for r in rows]),
-        "status": np.array([r["status"] for r in rows]),
-        "reason": np.array([r["reason"] for r in rows]),
+        "hash": np.array(c["hash"], dtype=str),
+        "status": np.array(c["status"], dtype=str),
+        "reason": np.array(c["reason"], dtype=str),
         "metric_names": np.array(list(METRICS)),
-        "metrics": np.array([r["metrics"] for r in rows], dtype=float).reshape(len(rows), -1),
+        "metrics": np.asarray(c["metrics"], dtype=float).reshape(n, len(METRICS)),
         "stat_names": np.array(list(SOLVER_STATS)),
-        "stats": np.array([r["stats"] for r in rows], dtype=float).reshape(len(rows), -1),
-        "size": np.array([r["size"] for r in rows], dtype=np.int64),
-        "mtime_ns": np.array([r["mtime_ns"] for r in rows], dtype=np.int64),
-        "written": np.array([r["written"] for r in rows]),
+        "stats": np.asarray(c["stats"], dtype=float).reshape(n, len(SOLVER_STATS)),
+        "size": np.array(c["size"], dtype=np.int64),
+        "mtime_ns": np.array(c["mtime_ns"], dtype=np.int64),
+        "written": np.array(c["written"], dtype=float),
         # ASCII bytes: a quarter of the unicode array, which every reader of the ledger loads
-        "digest": np.array([r["digest"].encode() for r in rows], dtype="S64"),
-        "version_table": np.array(versions),
-        "version_index": np.array([versions.index(r["version"]) for r in rows], dtype=np.int32),
-        "offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
-        **{k: np.concatenate([r[k] for r in rows]) for k in SERIES},
+        "digest": np.array([d.encode() for d in c["digest"]], dtype="S64"),
+        "version_table": versions,
+        "version_index": index.astype(np.int32).reshape(n),
+        "offsets": np.concatenate([[0], np.cumsum(c["lengths"])]).astype(np.int64),
+        **{k: np.asarray(c[k], dtype=float) for k in SERIES},
     }
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         # numpy's default, named: the stub would otherwise match **arrays against it
@@ -281,47 +302,100 @@ class Ledger:
             idx = np.repeat(start - first, lengths) + np.arange(int(lengths.sum()))
             yield np.array(which), lengths, {k: v[idx] for k, v in data.items()}
 
-    def compact(self, keep: Mapping[str, Entry]) -> Path | None:
-        """Replace the ledger files read by one holding the records ``keep`` (key: the case
-        hash to file them under); returns it (None when there is nothing to keep).
+    def compact(self, keep: Mapping[str, Entry]) -> list[Path]:
+        """Replace the ledger files read by files holding the records ``keep`` (key: the case
+        hash to file them under), in its order; returns them (none when nothing changes).
 
-        The new file is written before any old one is removed, and only the files this
-        ledger read are removed: a record a running sweep flushes meanwhile stays.
+        A file holds at most :data:`COMPACT_FRAMES` frames of series (so that a reader
+        holds a bounded amount in memory). The new files are written before any old one is
+        removed, and only the files this ledger read are removed: a record a running sweep
+        flushes meanwhile stays.
         """
+        items = list(keep.items())
         if len(self._small) == 1:  # compact already, unless records are dropped or renamed
             (only,) = self._small.values()
-            if only["hash"].tolist() == [h for h, _ in sorted(keep.items(), key=_row)]:
-                return None
-        order = sorted(keep.items(), key=_row)
-        series = dict(self.series([e for _, e in order]))
-        rows = []
-        for h, e in order:
-            s = self._small[e.chunk]
-            rows.append(
-                {
-                    "hash": h,
-                    "status": str(s["status"][e.row]),
-                    "reason": str(s["reason"][e.row]),
-                    "metrics": s["metrics"][e.row],
-                    "stats": s["stats"][e.row],
-                    "size": e.size,
-                    "mtime_ns": e.mtime_ns,
-                    "written": e.written,
-                    "digest": e.digest,
-                    "version": str(s["version_table"][s["version_index"][e.row]]),
-                    **series[e],
-                }
-            )
-        path = None
-        if rows:
-            name = f"compacted-{socket.gethostname()}-{os.getpid()}-{time.time_ns()}.npz"
-            path = write_records(self.folder / name, rows)
+            rows = [e.row for _, e in items]
+            if only["hash"].tolist() == [h for h, _ in items] and rows == sorted(rows):
+                return []
+        written = []
+        stamp = f"{socket.gethostname()}-{os.getpid()}-{time.time_ns()}"
+        for part, group in enumerate(_parts(items, self._lengths(items))):
+            hashes, entries = [h for h, _ in group], [e for _, e in group]
+            got = self.gather(entries)
+            lengths = np.zeros(len(entries), dtype=np.int64)
+            series: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
+                k: [] for k in SERIES
+            }
+            for which, n, data in self.gather_series(entries):
+                lengths[which] = n
+                for k in SERIES:
+                    series[k].append((which, n, data[k]))
+            columns = {
+                "hash": hashes,
+                "status": got["status"].tolist(),
+                "reason": got["reason"].tolist(),
+                "metrics": got["metrics"],
+                "stats": got["stats"],
+                "size": [e.size for e in entries],
+                "mtime_ns": [e.mtime_ns for e in entries],
+                "written": [e.written for e in entries],
+                "digest": [e.digest for e in entries],
+                "versions": got["versions"].tolist(),
+                "lengths": lengths,
+                **{k: _in_order(series[k], lengths) for k in SERIES},
+            }
+            path = self.folder / f"compacted-{stamp}-{part:05d}.npz"
+            written.append(write_columns(path, columns))
         for chunk in self._small:
             try:
                 chunk.unlink()
             except FileNotFoundError:
                 pass  # another merge compacted it first
-        return path
+        return written
+
+    def _lengths(self, items: list[tuple[str, Entry]]) -> list[int]:
+        """The frames of each record's series."""
+        out = []
+        for _, e in items:
+            off = self._offsets(e.chunk)
+            out.append(int(off[e.row + 1] - off[e.row]))
+        return out
+
+    def _offsets(self, chunk: Path) -> np.ndarray:
+        s = self._small[chunk]
+        if "offsets" not in s:
+            with np.load(chunk) as z:
+                s["offsets"] = z["offsets"]
+        return s["offsets"]
+
+
+#: frames of series in one compacted ledger file (48 MB of the three series)
+COMPACT_FRAMES = 2**21
+
+
+def _parts(items: list[tuple[str, Entry]], lengths: list[int]) -> Iterator[list[tuple[str, Entry]]]:
+    """``items`` cut into runs of at most :data:`COMPACT_FRAMES` frames (at least one record)."""
+    start, total = 0, 0
+    for i, n in enumerate(lengths):
+        if i > start and total + n > COMPACT_FRAMES:
+            yield items[start:i]
+            start, total = i, 0
+        total += n
+    if start < len(items):
+        yield items[start:]
+
+
+def _in_order(
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]], lengths: np.ndarray
+) -> np.ndarray:
+    """The series of the records concatenated in record order, from the pieces that
+    :meth:`Ledger.gather_series` gives a ledger file at a time (records ``which``)."""
+    first = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    out = np.empty(int(lengths.sum()))
+    for which, n, values in pieces:
+        starts = np.repeat(first[which] - (np.cumsum(n) - n), n)
+        out[starts + np.arange(int(n.sum()))] = values
+    return out
 
 
 SHORT_HASH = 12  # hex digits of the case hashes of chaints 0.2.0 and before
