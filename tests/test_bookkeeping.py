@@ -264,9 +264,7 @@ def test_a_compacted_ledger_is_cut_into_files_of_bounded_series(folder, monkeypa
     from chaints.store import ledger
 
     want = xr.load_dataset(build(folder, history="h"))
-    frames = [
-        len(casefile.read_arrays(case_path(folder, sc), ["t"])["t"]) for sc in folder.cases
-    ]
+    frames = [len(casefile.read_arrays(case_path(folder, sc), ["t"])["t"]) for sc in folder.cases]
     monkeypatch.setattr(ledger, "COMPACT_FRAMES", frames[0] + frames[1])
     sc = folder.cases[0]  # a second ledger file: a newer record of case 0, as a rerun writes
     path = case_path(folder, sc)

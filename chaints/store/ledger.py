@@ -202,13 +202,14 @@ class Ledger:
                 continue  # not a ledger file of ours: the case files still hold everything
             self._small[chunk] = small
             columns = zip(
-                *(small[k].tolist() for k in ("hash", "written", "size", "mtime_ns", "digest")),
+                *(small[k].tolist() for k in ("hash", "written", "size", "mtime_ns")),
+                small["digest"].astype(str).tolist(),  # bytes decoded as one array
                 strict=True,
             )
             for row, (h, written, size, mtime_ns, digest) in enumerate(columns):
                 old = self.entries.get(h)
                 if old is None or written > old.written:
-                    self.entries[h] = Entry(chunk, row, size, mtime_ns, written, _text(digest))
+                    self.entries[h] = Entry(chunk, row, size, mtime_ns, written, digest)
 
     @property
     def chunks(self) -> list[Path]:
@@ -399,11 +400,6 @@ def _in_order(
 
 
 SHORT_HASH = 12  # hex digits of the case hashes of chaints 0.2.0 and before
-
-
-def _text(value: bytes | str) -> str:
-    """A digest as stored (bytes; text in files this code wrote before it kept bytes)."""
-    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def _row(item: tuple[str, Entry]) -> tuple[str, int]:
