@@ -319,7 +319,7 @@ class Results:
     def done(self, sc: StudyCase) -> bool:
         """True when ``sc`` has a complete case file of exactly this case (ok or failed),
         believed from its ledger record or read and verified."""
-        return self.summary(sc) is not None
+        return self.locate(sc) is not None  # (no summary built: a resume asks this 10^5 times)
 
     def compact(self) -> list[Path]:
         """Compact the ledger (:meth:`chaints.store.ledger.Ledger.compact`): the newest record
