@@ -92,7 +92,9 @@ def test_signalled_sweep_keeps_what_is_done_and_a_rerun_computes_the_rest(tmp_pa
     )
     assert m, ours[0]
     done, in_flight = int(m[1]), int(m[2])
-    assert 1 <= done < CASES and 1 <= in_flight <= RANKS, ours[0]
+    # none may be in flight: the signal can come while every rank is between two cases
+    # (a loaded machine's CI showed "0 in flight"), so only the bounds are the behaviour
+    assert 1 <= done < CASES and 0 <= in_flight <= RANKS and done + in_flight <= CASES, ours[0]
     # stopped at once: past the cases done as it came, at most one more a rank (the file it
     # was writing then), however long the ranks took to exit
     assert before <= done <= before + RANKS, (before, ours[0])
