@@ -238,24 +238,6 @@ class Ledger:
             "versions": json.loads(str(s["version_table"][s["version_index"][e.row]])),
         }
 
-    def series(
-        self, entries: list[Entry], fields: tuple[str, ...] = SERIES
-    ) -> Iterator[tuple[Entry, dict[str, np.ndarray]]]:
-        """(entry, {field: array}) for ``entries``, one ledger file in memory.
-
-        ``fields`` are among :data:`SERIES`; only those are read.
-        """
-        by_chunk: dict[Path, list[Entry]] = {}
-        for e in entries:
-            by_chunk.setdefault(e.chunk, []).append(e)
-        for chunk, group in by_chunk.items():
-            with np.load(chunk) as z:
-                off = z["offsets"]
-                data = {k: z[k] for k in fields}
-            for e in group:
-                a, b = off[e.row], off[e.row + 1]
-                yield e, {k: v[a:b] for k, v in data.items()}
-
     def gather(self, entries: list[Entry]) -> dict[str, np.ndarray]:
         """The records of ``entries`` as arrays, in their order: ``status``, ``reason``,
         ``metrics`` (records x :data:`~chaints.schema.quantities.METRICS`), ``stats``
@@ -287,7 +269,7 @@ class Ledger:
         """The series of ``entries`` a ledger file at a time, concatenated: for each file,
         (which of ``entries``, by position in the list; their lengths; {field: values}).
 
-        The vectorised form of :meth:`series`, for the dataset: no Python per record.
+        Each ledger file is read once, its records' values picked by one index array.
         """
         by_chunk: dict[Path, list[int]] = {}
         for i, e in enumerate(entries):
